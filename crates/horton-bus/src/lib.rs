@@ -1,0 +1,142 @@
+//! Everything iceoryx2 in one place: nodes, the four topics with their
+//! paired event services and the stack's settings, publishers that notify
+//! after every send, subscribers that drain their listener, and a WaitSet
+//! loop that sleeps until an event, a deadline or a termination signal.
+//!
+//! Services never name iceoryx2 types; they call this crate.
+
+mod error;
+mod settings;
+mod topic;
+mod wait;
+
+pub use error::BusError;
+pub use settings::{TopicSettings, settings_for};
+pub use topic::{BusPublisher, BusSubscriber, TopicHandle, TopicSample};
+pub use wait::{Waiter, Wake, WakeFd};
+
+use horton_msgs::Topic;
+use iceoryx2::node::NodeView;
+use iceoryx2::prelude::*;
+
+/// The iceoryx2 service flavour the stack uses: inter-process.
+pub type Service = ipc::Service;
+
+/// One process's membership of the bus: its node and namespace.
+pub struct Bus {
+    node: Node<Service>,
+    namespace: String,
+}
+
+/// Quieten iceoryx2's own logging to errors only, unless the user asked for more.
+fn quiet_iceoryx_logging() {
+    if std::env::var_os("IOX2_LOG_LEVEL").is_none() {
+        iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Error);
+    }
+}
+
+impl Bus {
+    /// Joins the bus as `process` (the node name, e.g. `horton-driver`) in `namespace`.
+    /// Creating the node also cleans up nodes that died without cleaning up.
+    pub fn join(process: &str, namespace: &str) -> Result<Self, BusError> {
+        quiet_iceoryx_logging();
+        let name = NodeName::new(&format!("{process}@{namespace}")).map_err(|e| {
+            BusError::new(format!("invalid node name {process}@{namespace}: {e:?}"))
+        })?;
+        let node = NodeBuilder::new()
+            .name(&name)
+            // The WaitSet reports SIGINT/SIGTERM to the loop instead of the process dying.
+            .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
+            .create::<Service>()
+            .map_err(|e| BusError::new(format!("cannot create iceoryx2 node {process}: {e:?}")))?;
+        Ok(Self {
+            node,
+            namespace: namespace.to_string(),
+        })
+    }
+
+    pub fn namespace(&self) -> &str {
+        &self.namespace
+    }
+
+    /// Opens (or creates, with the stack's settings) the topic carrying `T`.
+    pub fn topic<T: TopicSample>(&self) -> Result<TopicHandle<T>, BusError> {
+        TopicHandle::open_or_create(&self.node, &self.namespace)
+    }
+
+    /// A publisher on `T`'s topic; fails clearly if the topic has no free
+    /// publisher slot (for `safe_cmd`: another supervisor is already running).
+    pub fn publisher<T: TopicSample>(&self) -> Result<BusPublisher<T>, BusError> {
+        self.topic::<T>()?.publisher()
+    }
+
+    /// A subscriber on `T`'s topic that queues up to `buffer` samples.
+    pub fn subscriber<T: TopicSample>(&self, buffer: usize) -> Result<BusSubscriber<T>, BusError> {
+        self.topic::<T>()?.subscriber(buffer)
+    }
+
+    /// Opens every topic of the namespace with the stack's settings and checks
+    /// that an existing service has exactly them. The launcher holds the
+    /// returned handles so the services outlive any one process.
+    pub fn create_all(&self) -> Result<AllTopics, BusError> {
+        let all = AllTopics {
+            sensor: self.topic()?,
+            setpoint: self.topic()?,
+            pose_cmd: self.topic()?,
+            safe_cmd: self.topic()?,
+        };
+        all.sensor.check_settings()?;
+        all.setpoint.check_settings()?;
+        all.pose_cmd.check_settings()?;
+        all.safe_cmd.check_settings()?;
+        Ok(all)
+    }
+
+    /// Cleans the resources of nodes that died (SIGKILL) in this machine.
+    pub fn cleanup_dead_nodes(&self) {
+        let _ = self.node.try_cleanup_dead_nodes();
+    }
+
+    /// Names of the live nodes in this namespace (e.g. for `horton ps`).
+    pub fn live_nodes(&self) -> Vec<String> {
+        list_nodes(&self.namespace, false)
+    }
+}
+
+/// Handles to all four topics of a namespace.
+pub struct AllTopics {
+    pub sensor: TopicHandle<horton_msgs::SensorSample>,
+    pub setpoint: TopicHandle<horton_msgs::Setpoint>,
+    pub pose_cmd: TopicHandle<horton_msgs::PoseCommand>,
+    pub safe_cmd: TopicHandle<horton_msgs::SafeCommand>,
+}
+
+/// Node names (`process@namespace`) of the nodes in `namespace`; with
+/// `dead`, those whose process died without cleaning up.
+pub fn list_nodes(namespace: &str, dead: bool) -> Vec<String> {
+    quiet_iceoryx_logging();
+    let suffix = format!("@{namespace}");
+    let mut names = Vec::new();
+    let _ = Node::<Service>::list(Config::global_config(), |state| {
+        let (is_dead, name) = match &state {
+            NodeState::Alive(view) => {
+                (false, view.details().as_ref().map(|d| d.name().to_string()))
+            }
+            NodeState::Dead(view) => (true, view.details().as_ref().map(|d| d.name().to_string())),
+            _ => (false, None),
+        };
+        if let Some(name) = name
+            && is_dead == dead
+            && name.ends_with(&suffix)
+        {
+            names.push(name);
+        }
+        CallbackProgression::Continue
+    });
+    names
+}
+
+/// The service names of the topic in `ns`, as iceoryx2 sees them.
+pub fn service_name(topic: Topic, ns: &str) -> String {
+    topic.service_name(ns)
+}

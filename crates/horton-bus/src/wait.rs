@@ -1,0 +1,97 @@
+//! Sleeping until a subscriber's event, a readable file descriptor (the
+//! serial port), a timeout, or SIGINT/SIGTERM. No busy polling.
+
+use crate::{BusError, BusSubscriber, Service, TopicSample};
+use iceoryx2::prelude::*;
+use iceoryx2::waitset::{WaitSet, WaitSetGuard, WaitSetRunResult};
+use iceoryx2_bb_posix::file_descriptor::{FileDescriptor, FileDescriptorBased};
+use iceoryx2_bb_posix::file_descriptor_set::SynchronousMultiplexing;
+use std::time::Duration;
+
+/// Why a wait returned.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Wake {
+    /// Something attached is ready, or the timeout passed: look at inputs and clocks.
+    Ready,
+    /// SIGINT or SIGTERM: shut down cleanly.
+    Stop,
+}
+
+/// A file descriptor (not owned) that a [`Waiter`] can sleep on.
+#[derive(Debug)]
+pub struct WakeFd(FileDescriptor);
+
+impl WakeFd {
+    /// Wraps a raw descriptor that stays open while this value lives.
+    pub fn new(raw_fd: i32) -> Result<Self, BusError> {
+        FileDescriptor::non_owning_new(raw_fd)
+            .map(WakeFd)
+            .ok_or_else(|| BusError::new(format!("file descriptor {raw_fd} is not open")))
+    }
+}
+
+impl FileDescriptorBased for WakeFd {
+    fn file_descriptor(&self) -> &FileDescriptor {
+        &self.0
+    }
+}
+impl SynchronousMultiplexing for WakeFd {}
+
+/// A WaitSet: attach subscribers (and file descriptors) once, then `wait`.
+pub struct Waiter {
+    waitset: WaitSet<Service>,
+}
+
+/// Keeps an attachment alive; detaches when dropped.
+pub struct Attachment<'w, 'a> {
+    _guard: WaitSetGuard<'w, 'a, Service>,
+}
+
+impl Waiter {
+    pub fn new() -> Result<Self, BusError> {
+        let waitset = WaitSetBuilder::new()
+            .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
+            .create::<Service>()
+            .map_err(|e| BusError::new(format!("cannot create a WaitSet: {e:?}")))?;
+        Ok(Self { waitset })
+    }
+
+    /// Wakes the waiter whenever `subscriber`'s topic is notified.
+    pub fn attach<'w, 'a, T: TopicSample>(
+        &'w self,
+        subscriber: &'a BusSubscriber<T>,
+    ) -> Result<Attachment<'w, 'a>, BusError> {
+        let guard = self
+            .waitset
+            .attach_notification(&subscriber.listener)
+            .map_err(|e| {
+                BusError::new(format!(
+                    "cannot attach {} to the WaitSet: {e:?}",
+                    subscriber.name()
+                ))
+            })?;
+        Ok(Attachment { _guard: guard })
+    }
+
+    /// Wakes the waiter whenever `fd` is readable (or hung up).
+    pub fn attach_fd<'w, 'a>(&'w self, fd: &'a WakeFd) -> Result<Attachment<'w, 'a>, BusError> {
+        let guard = self.waitset.attach_notification(fd).map_err(|e| {
+            BusError::new(format!(
+                "cannot attach a file descriptor to the WaitSet: {e:?}"
+            ))
+        })?;
+        Ok(Attachment { _guard: guard })
+    }
+
+    /// Sleeps until an attachment is ready or `timeout` passes.
+    pub fn wait(&self, timeout: Duration) -> Result<Wake, BusError> {
+        let result = self
+            .waitset
+            .wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, timeout)
+            .map_err(|e| BusError::new(format!("WaitSet failed: {e:?}")))?;
+        Ok(match result {
+            WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt => Wake::Stop,
+            _ => Wake::Ready,
+        })
+    }
+}

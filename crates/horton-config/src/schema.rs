@@ -1,0 +1,448 @@
+//! The configuration file's schema. Keys under `[supervisor]`, `[[sma]]` and
+//! `[bus]` are fixed because outside tools read them; the rest is ours.
+//!
+//! Every table refuses unknown keys, so a typo is an error, not a silent default.
+
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    pub bus: BusConfig,
+    pub robot: RobotConfig,
+    pub supervisor: SupervisorConfig,
+    /// Ten tables, in wire order L1+, L1-, L2+, ... S2-.
+    pub sma: Vec<SmaConfig>,
+    pub controller: ControllerConfig,
+    pub trajectory: TrajectoryConfig,
+    #[serde(default)]
+    pub driver: DriverConfig,
+    #[serde(default)]
+    pub logger: LoggerConfig,
+    /// The simulated robot, used when `robot.port = "sim"` or by `horton-sim`.
+    #[serde(default)]
+    pub sim: SimConfig,
+    #[serde(default)]
+    pub services: ServicesConfig,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct BusConfig {
+    #[serde(default = "default_namespace")]
+    pub namespace: String,
+}
+
+fn default_namespace() -> String {
+    horton_msgs::DEFAULT_NAMESPACE.to_string()
+}
+
+/// How the driver turns the bend sensor's tip angle alpha into the limb's
+/// bending angle theta.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize, Serialize)]
+#[serde(tag = "rule", rename_all = "snake_case", deny_unknown_fields)]
+pub enum AngleRule {
+    /// The paper's piecewise-constant-curvature rule: theta = alpha / 2.
+    ConstantCurvature,
+    /// theta = scale * alpha + offset_deg, for a calibrated sensor.
+    Linear { scale: f64, offset_deg: f64 },
+}
+
+impl AngleRule {
+    pub fn theta_deg(&self, tip_alpha_deg: f64) -> f64 {
+        match *self {
+            AngleRule::ConstantCurvature => tip_alpha_deg / 2.0,
+            AngleRule::Linear { scale, offset_deg } => scale * tip_alpha_deg + offset_deg,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct RobotConfig {
+    /// `"sim"` for the simulated robot, or a serial device path such as `/dev/ttyACM0`.
+    pub port: String,
+    #[serde(default = "default_baud")]
+    pub baud: u32,
+    /// The robot streams one sensor frame per period.
+    pub period_ms: u32,
+    /// The serial protocol version the robot must report in its hello frame.
+    pub protocol_version: u8,
+    #[serde(default = "default_angle_rule")]
+    pub angle: AngleRule,
+}
+
+fn default_baud() -> u32 {
+    115_200
+}
+fn default_angle_rule() -> AngleRule {
+    AngleRule::ConstantCurvature
+}
+
+impl RobotConfig {
+    pub fn is_sim(&self) -> bool {
+        self.port == "sim"
+    }
+    pub fn period_s(&self) -> f64 {
+        f64::from(self.period_ms) / 1000.0
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct SupervisorConfig {
+    pub t_max_c: f64,
+    pub gamma: f64,
+    /// The robot zeroes every output when no valid command came for this long.
+    pub hold_s: f64,
+    /// A sensor sample older than this is stale and every wire is zeroed.
+    pub sensor_age_max_s: f64,
+    /// Lowers the bound's T_max to cover thermocouple lag.
+    #[serde(default)]
+    pub margin_c: f64,
+    /// How long the supervisor waits for the pose command answering a sample.
+    #[serde(default = "default_pose_cmd_wait_s")]
+    pub pose_cmd_wait_s: f64,
+    /// The thermocouple's valid range; a reading outside it is invalid.
+    #[serde(default = "default_temp_min_c")]
+    pub temp_min_c: f64,
+    #[serde(default = "default_temp_max_c")]
+    pub temp_max_c: f64,
+    /// A reading unchanged this long while the model says it should move
+    /// by `frozen_threshold_c` is frozen.
+    #[serde(default = "default_frozen_window_s")]
+    pub frozen_window_s: f64,
+    #[serde(default = "default_frozen_threshold_c")]
+    pub frozen_threshold_c: f64,
+    /// Start armed (the simulator) or disarmed (real hardware).
+    #[serde(default)]
+    pub start_armed: bool,
+}
+
+fn default_pose_cmd_wait_s() -> f64 {
+    0.005
+}
+fn default_temp_min_c() -> f64 {
+    -20.0
+}
+fn default_temp_max_c() -> f64 {
+    400.0
+}
+fn default_frozen_window_s() -> f64 {
+    0.5
+}
+fn default_frozen_threshold_c() -> f64 {
+    3.0
+}
+
+/// One SMA wire's thermal model `T(k+1) = a1 T(k) + a2 u(k) + a3`, fitted at `dt_s`.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct SmaConfig {
+    pub name: String,
+    pub a1: f64,
+    pub a2: f64,
+    pub a3: f64,
+    pub dt_s: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AntiWindupSource {
+    /// The paper's form: the controller's own saturation sat(eta).
+    OwnSaturation,
+    /// The duty the supervisor really let through (from `safe_cmd`).
+    AppliedDuty,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct ControllerConfig {
+    #[serde(default = "default_anti_windup")]
+    pub anti_windup: AntiWindupSource,
+    /// Five tables in limb order L1, L2, L3, S1, S2.
+    pub limb: Vec<LimbGainsConfig>,
+}
+
+fn default_anti_windup() -> AntiWindupSource {
+    AntiWindupSource::AppliedDuty
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct LimbGainsConfig {
+    pub name: String,
+    pub k_p: f64,
+    pub k_i: f64,
+    #[serde(default)]
+    pub k_a: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrajectoryConfig {
+    /// How often the player publishes the interpolated setpoint.
+    #[serde(default = "default_trajectory_rate_hz")]
+    pub rate_hz: f64,
+    /// Start again at the first waypoint after the last.
+    #[serde(default)]
+    pub repeat: bool,
+    /// Piecewise-linear waypoints; times strictly increasing, the first at 0.
+    pub waypoint: Vec<WaypointConfig>,
+}
+
+fn default_trajectory_rate_hz() -> f64 {
+    50.0
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct WaypointConfig {
+    pub time_s: f64,
+    /// Bending angle setpoint per limb, in limb order.
+    pub angle_deg: Vec<f64>,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct DriverConfig {
+    /// Send an all-zero frame when no fresh `safe_cmd` came for this long.
+    #[serde(default = "default_keepalive_s")]
+    pub keepalive_s: f64,
+    /// How long to wait for the robot's hello frame.
+    #[serde(default = "default_hello_timeout_s")]
+    pub hello_timeout_s: f64,
+    /// Backoff between attempts to reopen a port that disappeared.
+    #[serde(default = "default_reconnect_backoff_s")]
+    pub reconnect_backoff_s: f64,
+}
+
+fn default_keepalive_s() -> f64 {
+    0.015
+}
+fn default_hello_timeout_s() -> f64 {
+    1.0
+}
+fn default_reconnect_backoff_s() -> f64 {
+    0.2
+}
+
+impl Default for DriverConfig {
+    fn default() -> Self {
+        Self {
+            keepalive_s: default_keepalive_s(),
+            hello_timeout_s: default_hello_timeout_s(),
+            reconnect_backoff_s: default_reconnect_backoff_s(),
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct LoggerConfig {
+    /// Samples each topic's subscriber may queue before the oldest is lost.
+    #[serde(default = "default_logger_buffer")]
+    pub buffer_samples: usize,
+}
+
+fn default_logger_buffer() -> usize {
+    256
+}
+
+impl Default for LoggerConfig {
+    fn default() -> Self {
+        Self {
+            buffer_samples: default_logger_buffer(),
+        }
+    }
+}
+
+/// The simulated robot: its true plant and the faults it can inject.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct SimConfig {
+    /// Plant integration step (and ground-truth row interval).
+    #[serde(default = "default_sim_step_s")]
+    pub step_s: f64,
+    /// Per-wire relative mismatch of the true a2 from the supervisor's model
+    /// (0.1 = the real wire heats 10% faster than the model says).
+    #[serde(default)]
+    pub a2_mismatch: Vec<f64>,
+    #[serde(default)]
+    pub temp_noise_c: f64,
+    #[serde(default)]
+    pub angle_noise_deg: f64,
+    #[serde(default)]
+    pub seed: u64,
+    #[serde(default)]
+    pub push: Vec<PushConfig>,
+    #[serde(default)]
+    pub faults: SimFaultsConfig,
+}
+
+fn default_sim_step_s() -> f64 {
+    0.001
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        Self {
+            step_s: default_sim_step_s(),
+            a2_mismatch: Vec::new(),
+            temp_noise_c: 0.0,
+            angle_noise_deg: 0.0,
+            seed: 0,
+            push: Vec::new(),
+            faults: SimFaultsConfig::default(),
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct PushConfig {
+    pub start_s: f64,
+    pub end_s: f64,
+    /// Limb name: L1, L2, L3, S1 or S2.
+    pub limb: String,
+    pub size_deg: f64,
+}
+
+/// Faults the simulator injects on purpose, for tests.
+#[derive(Debug, Clone, PartialEq, Default, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct SimFaultsConfig {
+    /// Probability per byte of a flipped bit, both directions.
+    #[serde(default)]
+    pub bit_flip_rate: f64,
+    /// Probability per frame of random garbage bytes inserted, both directions.
+    #[serde(default)]
+    pub garbage_rate: f64,
+    /// Delay each command frame by a uniform random time up to this.
+    #[serde(default)]
+    pub command_delay_max_s: f64,
+    /// Scripted thermocouple faults.
+    #[serde(default)]
+    pub sensor: Vec<SensorFaultConfig>,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct SensorFaultConfig {
+    /// Wire name, e.g. "L3+".
+    pub wire: String,
+    pub start_s: f64,
+    pub end_s: f64,
+    /// "nan", "out_of_range" or "frozen".
+    pub kind: SensorFaultKind,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SensorFaultKind {
+    Nan,
+    OutOfRange,
+    Frozen,
+}
+
+/// Restart policy of one service under `horton up`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RestartPolicy {
+    Always,
+    OnFailure,
+    Never,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct ServicePolicy {
+    pub restart: RestartPolicy,
+    /// First restart delay; doubles per restart up to `backoff_max_s`.
+    #[serde(default = "default_backoff_s")]
+    pub backoff_s: f64,
+    #[serde(default = "default_backoff_max_s")]
+    pub backoff_max_s: f64,
+    /// At most this many restarts within `window_s`, then the service has failed.
+    #[serde(default = "default_max_restarts")]
+    pub max_restarts: u32,
+    #[serde(default = "default_window_s")]
+    pub window_s: f64,
+}
+
+fn default_backoff_s() -> f64 {
+    0.05
+}
+fn default_backoff_max_s() -> f64 {
+    1.0
+}
+fn default_max_restarts() -> u32 {
+    30
+}
+fn default_window_s() -> f64 {
+    60.0
+}
+
+impl ServicePolicy {
+    pub fn with(restart: RestartPolicy) -> Self {
+        Self {
+            restart,
+            backoff_s: default_backoff_s(),
+            backoff_max_s: default_backoff_max_s(),
+            max_restarts: default_max_restarts(),
+            window_s: default_window_s(),
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct ServicesConfig {
+    #[serde(default = "always")]
+    pub sim: ServicePolicy,
+    #[serde(default = "always")]
+    pub driver: ServicePolicy,
+    #[serde(default = "always")]
+    pub supervisor: ServicePolicy,
+    #[serde(default = "on_failure")]
+    pub controller: ServicePolicy,
+    #[serde(default = "always")]
+    pub trajectory: ServicePolicy,
+    #[serde(default = "always")]
+    pub logger: ServicePolicy,
+}
+
+fn always() -> ServicePolicy {
+    ServicePolicy::with(RestartPolicy::Always)
+}
+fn on_failure() -> ServicePolicy {
+    ServicePolicy::with(RestartPolicy::OnFailure)
+}
+
+impl Default for ServicesConfig {
+    fn default() -> Self {
+        Self {
+            sim: always(),
+            driver: always(),
+            supervisor: always(),
+            controller: on_failure(),
+            trajectory: always(),
+            logger: always(),
+        }
+    }
+}
+
+impl ServicesConfig {
+    /// Each service's policy with its short name, in start order.
+    pub fn iter(&self) -> impl Iterator<Item = (&'static str, &ServicePolicy)> {
+        [
+            ("sim", &self.sim),
+            ("driver", &self.driver),
+            ("supervisor", &self.supervisor),
+            ("logger", &self.logger),
+            ("trajectory", &self.trajectory),
+            ("controller", &self.controller),
+        ]
+        .into_iter()
+    }
+}

@@ -1,0 +1,124 @@
+//! Each kind of bad config gives an error that names the file and the key.
+
+use horton_config::{ConfigError, parse};
+use std::path::{Path, PathBuf};
+
+fn repo_file(rel: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../..")
+        .join(rel)
+}
+
+fn default_text() -> String {
+    std::fs::read_to_string(repo_file("config/horton.toml")).unwrap()
+}
+
+fn broken(edit: impl FnOnce(String) -> String) -> ConfigError {
+    let text = edit(default_text());
+    parse(&text, Path::new("broken.toml")).expect_err("the broken config must be refused")
+}
+
+#[test]
+fn shipped_configs_parse() {
+    for rel in ["config/horton.toml", "config/hardware.toml"] {
+        let c = horton_config::load(&repo_file(rel)).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(c.sma.len(), 10);
+        assert_eq!(c.bus.namespace, "horton");
+    }
+    let sim = horton_config::load(&repo_file("config/horton.toml")).unwrap();
+    let hw = horton_config::load(&repo_file("config/hardware.toml")).unwrap();
+    assert!(sim.robot.is_sim() && sim.supervisor.start_armed);
+    assert!(!hw.robot.is_sim() && !hw.supervisor.start_armed);
+    assert_eq!(hw.robot.port, "/dev/ttyACM0");
+}
+
+#[test]
+fn missing_key_is_named_with_its_wire() {
+    let e = broken(|t| t.replacen("a2 = 0.41867919\n", "", 1));
+    let msg = e.to_string();
+    assert_eq!(e.key(), Some("sma[1].a2"), "{msg}");
+    assert!(
+        msg.contains("broken.toml") && msg.contains("wire L1-") && msg.contains("missing"),
+        "{msg}"
+    );
+}
+
+#[test]
+fn missing_supervisor_key_is_named() {
+    let e = broken(|t| t.replacen("gamma = 0.2 ", "", 1));
+    assert_eq!(e.key(), Some("supervisor.gamma"), "{e}");
+}
+
+#[test]
+fn unknown_key_is_named() {
+    let e = broken(|t| t.replacen("t_max_c = 90.0", "t_max_c = 90.0\ntmax = 1.0", 1));
+    let msg = e.to_string();
+    assert!(
+        msg.contains("tmax") && msg.contains("unknown field"),
+        "{msg}"
+    );
+    assert_eq!(e.key(), Some("supervisor.tmax"), "{msg}");
+}
+
+#[test]
+fn wrong_type_is_named() {
+    let e = broken(|t| t.replacen("hold_s = 0.02", "hold_s = \"fast\"", 1));
+    let msg = e.to_string();
+    assert_eq!(e.key(), Some("supervisor.hold_s"), "{msg}");
+    assert!(msg.contains("invalid type"), "{msg}");
+}
+
+#[test]
+fn nan_and_infinity_are_refused_with_the_key() {
+    let e = broken(|t| t.replacen("a1 = 0.99667222", "a1 = nan", 1));
+    assert_eq!(e.key(), Some("sma[0].a1"), "{e}");
+    assert!(
+        e.to_string().contains("wire L1+") && e.to_string().contains("finite"),
+        "{e}"
+    );
+    let e = broken(|t| t.replacen("gamma = 0.2", "gamma = inf", 1));
+    assert_eq!(e.key(), Some("supervisor.gamma"), "{e}");
+    let e = broken(|t| t.replacen("angle_deg = [20.0,", "angle_deg = [-inf,", 1));
+    assert_eq!(e.key(), Some("trajectory.waypoint[1].angle_deg[0]"), "{e}");
+}
+
+#[test]
+fn wrong_number_of_sma_tables_is_refused() {
+    let e = broken(|t| {
+        let start = t.rfind("[[sma]]").unwrap();
+        let end = start + t[start..].find("dt_s = 0.01\n").unwrap() + "dt_s = 0.01\n".len();
+        format!("{}{}", &t[..start], &t[end..])
+    });
+    let msg = e.to_string();
+    assert_eq!(e.key(), Some("sma"), "{msg}");
+    assert!(
+        msg.contains("expected 10") && msg.contains("found 9"),
+        "{msg}"
+    );
+}
+
+#[test]
+fn sma_tables_out_of_order_are_refused() {
+    let e = broken(|t| t.replacen("name = \"L1-\"", "name = \"L2-\"", 1));
+    assert_eq!(e.key(), Some("sma[1].name"), "{e}");
+}
+
+#[test]
+fn syntax_error_names_file_and_line() {
+    let e = parse("[bus\nnamespace = 1", Path::new("x.toml")).unwrap_err();
+    let msg = e.to_string();
+    assert!(msg.starts_with("x.toml:1:"), "{msg}");
+}
+
+#[test]
+fn unreadable_file_is_named() {
+    let e = horton_config::load(Path::new("/nonexistent/horton.toml")).unwrap_err();
+    assert!(e.to_string().contains("/nonexistent/horton.toml"), "{e}");
+}
+
+#[test]
+fn config_round_trips_through_toml() {
+    let c = parse(&default_text(), Path::new("a.toml")).unwrap();
+    let again = parse(&c.to_toml(), Path::new("b.toml")).unwrap();
+    assert_eq!(c, again);
+}

@@ -1,0 +1,277 @@
+//! The four fixed-size samples that Horton's processes exchange, their bit
+//! meanings, and the service names built from a namespace.
+//!
+//! These layouts are a public contract (DESIGN.md section 3): programs in
+//! other languages map them byte for byte (see `python/horton_msgs.py`). A
+//! layout change is a new type name (`.v2`), never a silent edit.
+//!
+//! The iceoryx2 derive is behind the `iceoryx2` feature so that the pure
+//! crates (safety, control, plant) can use these types without depending on
+//! the bus.
+
+#[cfg(feature = "iceoryx2")]
+use iceoryx2::prelude::ZeroCopySend;
+
+mod bits;
+mod names;
+
+pub use bits::*;
+pub use names::*;
+
+/// Number of SMA wires: two antagonistic wires per limb.
+pub const SMA_COUNT: usize = 10;
+/// Number of limbs, in order L1, L2, L3, S1, S2.
+pub const LIMB_COUNT: usize = 5;
+/// Limb names in limb order.
+pub const LIMB_NAMES: [&str; LIMB_COUNT] = ["L1", "L2", "L3", "S1", "S2"];
+/// Wire names in wire order: wire `2j` is limb j's `+` wire, `2j+1` its `-` wire.
+pub const SMA_NAMES: [&str; SMA_COUNT] = [
+    "L1+", "L1-", "L2+", "L2-", "L3+", "L3-", "S1+", "S1-", "S2+", "S2-",
+];
+
+/// Index of limb `limb`'s `+` wire (bends toward +angle).
+pub const fn plus_wire(limb: usize) -> usize {
+    2 * limb
+}
+/// Index of limb `limb`'s `-` wire.
+pub const fn minus_wire(limb: usize) -> usize {
+    2 * limb + 1
+}
+
+/// One decoded sensor frame, published by the driver on `<ns>/sensor`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(
+    feature = "iceoryx2",
+    derive(ZeroCopySend),
+    type_name("horton.SensorSample.v1")
+)]
+#[repr(C)]
+pub struct SensorSample {
+    pub seq: u64,
+    /// CLOCK_MONOTONIC when the driver decoded the frame.
+    pub stamp_ns: u64,
+    /// The robot's own clock.
+    pub mcu_time_us: u64,
+    /// NaN where the reading is invalid.
+    pub temperature_c: [f32; SMA_COUNT],
+    pub angle_deg: [f32; LIMB_COUNT],
+    /// Bit i: temperature i valid; bit 16+j: angle j valid.
+    pub valid: u32,
+    pub mcu_seq: u32,
+    pub _pad: u32,
+}
+
+/// A setpoint for every limb's bending angle, on `<ns>/setpoint`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(
+    feature = "iceoryx2",
+    derive(ZeroCopySend),
+    type_name("horton.Setpoint.v1")
+)]
+#[repr(C)]
+pub struct Setpoint {
+    pub seq: u64,
+    pub stamp_ns: u64,
+    pub angle_deg: [f32; LIMB_COUNT],
+    pub _pad: u32,
+}
+
+/// What a pose controller wants, on `<ns>/pose_cmd`. Never sent to hardware.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(
+    feature = "iceoryx2",
+    derive(ZeroCopySend),
+    type_name("horton.PoseCommand.v1")
+)]
+#[repr(C)]
+pub struct PoseCommand {
+    pub seq: u64,
+    pub stamp_ns: u64,
+    /// The `SensorSample::seq` this command answers.
+    pub sensor_seq: u64,
+    pub duty: [f32; SMA_COUNT],
+}
+
+/// What the hardware may get, with its reasons, on `<ns>/safe_cmd`.
+///
+/// Only the supervisor's gating function (`horton_safety::gate`) builds one;
+/// the fields are public so that readers (driver, logger, other languages)
+/// can inspect it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(
+    feature = "iceoryx2",
+    derive(ZeroCopySend),
+    type_name("horton.SafeCommand.v1")
+)]
+#[repr(C)]
+pub struct SafeCommand {
+    pub seq: u64,
+    pub stamp_ns: u64,
+    /// The `SensorSample` whose temperatures bounded it.
+    pub sensor_seq: u64,
+    /// The gated duty, each in [0, 1].
+    pub duty: [f32; SMA_COUNT],
+    /// The supervisor's bound for each wire.
+    pub u_max: [f32; SMA_COUNT],
+    /// What the pose controller asked (NaN if nothing fresh).
+    pub requested: [f32; SMA_COUNT],
+    /// Bit i: wire i was cut down to its bound.
+    pub limited: u32,
+    /// Why the supervisor zeroed wires; see the `FAULT_*` constants.
+    pub faults: u32,
+}
+
+/// The type names of the four samples, as iceoryx2 sees them. Kept beside the
+/// attributes above; a test checks that they agree.
+pub mod type_names {
+    pub const SENSOR_SAMPLE: &str = "horton.SensorSample.v1";
+    pub const SETPOINT: &str = "horton.Setpoint.v1";
+    pub const POSE_COMMAND: &str = "horton.PoseCommand.v1";
+    pub const SAFE_COMMAND: &str = "horton.SafeCommand.v1";
+}
+
+const _: () = {
+    use core::mem::{align_of, size_of};
+    assert!(size_of::<SensorSample>() == 96 && align_of::<SensorSample>() == 8);
+    assert!(size_of::<Setpoint>() == 40 && align_of::<Setpoint>() == 8);
+    assert!(size_of::<PoseCommand>() == 64 && align_of::<PoseCommand>() == 8);
+    assert!(size_of::<SafeCommand>() == 152 && align_of::<SafeCommand>() == 8);
+};
+
+impl SensorSample {
+    /// A sample with every reading invalid (NaN) and no valid bits.
+    pub const fn invalid() -> Self {
+        Self {
+            seq: 0,
+            stamp_ns: 0,
+            mcu_time_us: 0,
+            temperature_c: [f32::NAN; SMA_COUNT],
+            angle_deg: [f32::NAN; LIMB_COUNT],
+            valid: 0,
+            mcu_seq: 0,
+            _pad: 0,
+        }
+    }
+    pub fn temperature_valid(&self, wire: usize) -> bool {
+        self.valid & temp_valid_bit(wire) != 0
+    }
+    pub fn angle_valid(&self, limb: usize) -> bool {
+        self.valid & angle_valid_bit(limb) != 0
+    }
+}
+
+impl Default for Setpoint {
+    fn default() -> Self {
+        Self {
+            seq: 0,
+            stamp_ns: 0,
+            angle_deg: [0.0; LIMB_COUNT],
+            _pad: 0,
+        }
+    }
+}
+
+impl PoseCommand {
+    pub const fn zero() -> Self {
+        Self {
+            seq: 0,
+            stamp_ns: 0,
+            sensor_seq: 0,
+            duty: [0.0; SMA_COUNT],
+        }
+    }
+}
+
+/// Byte offsets of every field, for the cross-language layout test.
+pub mod layout {
+    use super::*;
+    use core::mem::{offset_of, size_of};
+
+    /// (type name, size, [(field, offset)]) for each of the four samples.
+    pub fn describe() -> Vec<(&'static str, usize, Vec<(&'static str, usize)>)> {
+        vec![
+            (
+                type_names::SENSOR_SAMPLE,
+                size_of::<SensorSample>(),
+                vec![
+                    ("seq", offset_of!(SensorSample, seq)),
+                    ("stamp_ns", offset_of!(SensorSample, stamp_ns)),
+                    ("mcu_time_us", offset_of!(SensorSample, mcu_time_us)),
+                    ("temperature_c", offset_of!(SensorSample, temperature_c)),
+                    ("angle_deg", offset_of!(SensorSample, angle_deg)),
+                    ("valid", offset_of!(SensorSample, valid)),
+                    ("mcu_seq", offset_of!(SensorSample, mcu_seq)),
+                    ("_pad", offset_of!(SensorSample, _pad)),
+                ],
+            ),
+            (
+                type_names::SETPOINT,
+                size_of::<Setpoint>(),
+                vec![
+                    ("seq", offset_of!(Setpoint, seq)),
+                    ("stamp_ns", offset_of!(Setpoint, stamp_ns)),
+                    ("angle_deg", offset_of!(Setpoint, angle_deg)),
+                    ("_pad", offset_of!(Setpoint, _pad)),
+                ],
+            ),
+            (
+                type_names::POSE_COMMAND,
+                size_of::<PoseCommand>(),
+                vec![
+                    ("seq", offset_of!(PoseCommand, seq)),
+                    ("stamp_ns", offset_of!(PoseCommand, stamp_ns)),
+                    ("sensor_seq", offset_of!(PoseCommand, sensor_seq)),
+                    ("duty", offset_of!(PoseCommand, duty)),
+                ],
+            ),
+            (
+                type_names::SAFE_COMMAND,
+                size_of::<SafeCommand>(),
+                vec![
+                    ("seq", offset_of!(SafeCommand, seq)),
+                    ("stamp_ns", offset_of!(SafeCommand, stamp_ns)),
+                    ("sensor_seq", offset_of!(SafeCommand, sensor_seq)),
+                    ("duty", offset_of!(SafeCommand, duty)),
+                    ("u_max", offset_of!(SafeCommand, u_max)),
+                    ("requested", offset_of!(SafeCommand, requested)),
+                    ("limited", offset_of!(SafeCommand, limited)),
+                    ("faults", offset_of!(SafeCommand, faults)),
+                ],
+            ),
+        ]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn wire_indices_follow_limb_order() {
+        for limb in 0..LIMB_COUNT {
+            assert_eq!(SMA_NAMES[plus_wire(limb)], format!("{}+", LIMB_NAMES[limb]));
+            assert_eq!(
+                SMA_NAMES[minus_wire(limb)],
+                format!("{}-", LIMB_NAMES[limb])
+            );
+        }
+    }
+
+    #[test]
+    fn invalid_sample_has_no_valid_bits() {
+        let s = SensorSample::invalid();
+        assert!((0..SMA_COUNT).all(|i| !s.temperature_valid(i)));
+        assert!((0..LIMB_COUNT).all(|j| !s.angle_valid(j)));
+    }
+
+    #[cfg(feature = "iceoryx2")]
+    #[test]
+    fn type_name_attributes_match_the_constants() {
+        unsafe {
+            assert_eq!(SensorSample::type_name(), type_names::SENSOR_SAMPLE);
+            assert_eq!(Setpoint::type_name(), type_names::SETPOINT);
+            assert_eq!(PoseCommand::type_name(), type_names::POSE_COMMAND);
+            assert_eq!(SafeCommand::type_name(), type_names::SAFE_COMMAND);
+        }
+    }
+}
