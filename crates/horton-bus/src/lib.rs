@@ -5,11 +5,13 @@
 //!
 //! Services never name iceoryx2 types; they call this crate.
 
+mod clock;
 mod error;
 mod settings;
 mod topic;
 mod wait;
 
+pub use clock::{RUN_START_ENV, monotonic_ns, run_start_ns};
 pub use error::BusError;
 pub use settings::{TopicSettings, settings_for};
 pub use topic::{BusPublisher, BusSubscriber, TopicHandle, TopicSample};
@@ -84,11 +86,13 @@ impl Bus {
             setpoint: self.topic()?,
             pose_cmd: self.topic()?,
             safe_cmd: self.topic()?,
+            driver_stats: self.topic()?,
         };
         all.sensor.check_settings()?;
         all.setpoint.check_settings()?;
         all.pose_cmd.check_settings()?;
         all.safe_cmd.check_settings()?;
+        all.driver_stats.check_settings()?;
         Ok(all)
     }
 
@@ -109,6 +113,7 @@ pub struct AllTopics {
     pub setpoint: TopicHandle<horton_msgs::Setpoint>,
     pub pose_cmd: TopicHandle<horton_msgs::PoseCommand>,
     pub safe_cmd: TopicHandle<horton_msgs::SafeCommand>,
+    pub driver_stats: TopicHandle<horton_msgs::DriverStats>,
 }
 
 /// Node names (`process@namespace`) of the nodes in `namespace`; with

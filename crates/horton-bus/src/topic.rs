@@ -2,7 +2,7 @@
 //! name that wakes its subscribers.
 
 use crate::{BusError, Service, TopicSettings, settings_for};
-use horton_msgs::{PoseCommand, SafeCommand, SensorSample, Setpoint, Topic};
+use horton_msgs::{DriverStats, PoseCommand, SafeCommand, SensorSample, Setpoint, Topic};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
@@ -27,6 +27,9 @@ impl TopicSample for PoseCommand {
 }
 impl TopicSample for SafeCommand {
     const TOPIC: Topic = Topic::SafeCmd;
+}
+impl TopicSample for DriverStats {
+    const TOPIC: Topic = Topic::DriverStats;
 }
 
 /// An open topic: keeps both services alive while held.

@@ -2,6 +2,7 @@
 //! keys refused. Every error names the file and the key (and the wire, for an
 //! SMA model); non-finite numbers are refused (TOML accepts `nan` and `inf`).
 
+mod domain;
 mod error;
 mod schema;
 mod validate;

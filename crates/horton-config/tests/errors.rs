@@ -78,7 +78,7 @@ fn nan_and_infinity_are_refused_with_the_key() {
     );
     let e = broken(|t| t.replacen("gamma = 0.2", "gamma = inf", 1));
     assert_eq!(e.key(), Some("supervisor.gamma"), "{e}");
-    let e = broken(|t| t.replacen("angle_deg = [20.0,", "angle_deg = [-inf,", 1));
+    let e = broken(|t| t.replacen("angle_deg = [10.0,", "angle_deg = [-inf,", 1));
     assert_eq!(e.key(), Some("trajectory.waypoint[1].angle_deg[0]"), "{e}");
 }
 

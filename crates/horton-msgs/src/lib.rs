@@ -121,6 +121,41 @@ pub struct SafeCommand {
     pub faults: u32,
 }
 
+/// The driver's loop statistics over the last window (about one second),
+/// on `<ns>/driver_stats`. Internal to the stack: `horton up` prints them.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[cfg_attr(
+    feature = "iceoryx2",
+    derive(ZeroCopySend),
+    type_name("horton.DriverStats.v1")
+)]
+#[repr(C)]
+pub struct DriverStats {
+    pub seq: u64,
+    pub stamp_ns: u64,
+    /// Sensor frames answered in this window.
+    pub window_cycles: u64,
+    /// Decode of a sensor frame to the write of its command frame, this window.
+    pub latency_p50_ns: u64,
+    pub latency_p99_ns: u64,
+    pub latency_p999_ns: u64,
+    pub latency_max_ns: u64,
+    /// Since start: sensor frames decoded, and those whose command was not
+    /// written within one period (late or never).
+    pub cycles_total: u64,
+    pub missed_total: u64,
+    /// Since start: serial frames decoded, and what the decoder dropped.
+    pub frames_ok_total: u64,
+    pub bad_crc_total: u64,
+    pub malformed_total: u64,
+    pub dropped_bytes_total: u64,
+    /// Since start: all-zero keep-alive frames sent for want of a fresh safe_cmd.
+    pub keepalive_total: u64,
+    /// 1 while the serial link is up and the robot said hello.
+    pub link_up: u32,
+    pub _pad: u32,
+}
+
 /// The type names of the four samples, as iceoryx2 sees them. Kept beside the
 /// attributes above; a test checks that they agree.
 pub mod type_names {
@@ -128,6 +163,7 @@ pub mod type_names {
     pub const SETPOINT: &str = "horton.Setpoint.v1";
     pub const POSE_COMMAND: &str = "horton.PoseCommand.v1";
     pub const SAFE_COMMAND: &str = "horton.SafeCommand.v1";
+    pub const DRIVER_STATS: &str = "horton.DriverStats.v1";
 }
 
 const _: () = {
@@ -187,8 +223,11 @@ pub mod layout {
     use super::*;
     use core::mem::{offset_of, size_of};
 
-    /// (type name, size, [(field, offset)]) for each of the four samples.
-    pub fn describe() -> Vec<(&'static str, usize, Vec<(&'static str, usize)>)> {
+    /// One type's layout: its type name, its size, and each field with its offset.
+    pub type TypeLayout = (&'static str, usize, Vec<(&'static str, usize)>);
+
+    /// The layout of each of the four samples.
+    pub fn describe() -> Vec<TypeLayout> {
         vec![
             (
                 type_names::SENSOR_SAMPLE,
@@ -272,6 +311,7 @@ mod tests {
             assert_eq!(Setpoint::type_name(), type_names::SETPOINT);
             assert_eq!(PoseCommand::type_name(), type_names::POSE_COMMAND);
             assert_eq!(SafeCommand::type_name(), type_names::SAFE_COMMAND);
+            assert_eq!(DriverStats::type_name(), type_names::DRIVER_STATS);
         }
     }
 }

@@ -10,9 +10,13 @@ pub enum Topic {
     Setpoint,
     PoseCmd,
     SafeCmd,
+    /// Internal: the driver's loop statistics, once per second (not part of
+    /// the four-sample contract).
+    DriverStats,
 }
 
 impl Topic {
+    /// The four public topics (not the internal statistics).
     pub const ALL: [Topic; 4] = [
         Topic::Sensor,
         Topic::Setpoint,
@@ -27,6 +31,7 @@ impl Topic {
             Topic::Setpoint => "setpoint",
             Topic::PoseCmd => "pose_cmd",
             Topic::SafeCmd => "safe_cmd",
+            Topic::DriverStats => "driver_stats",
         }
     }
 

@@ -1,1 +1,93 @@
-fn main() {}
+//! horton-controller: on each sensor sample, the PIAW controller's duties as
+//! a `PoseCommand` answering it. Nothing is published before a setpoint came.
+//! It reads `safe_cmd` (never writes it) to feed the applied duty into the
+//! anti-windup term.
+
+use clap::Parser;
+use horton_bus::{Bus, Waiter, Wake, monotonic_ns};
+use horton_control::PoseController;
+use horton_msgs::{LIMB_COUNT, PoseCommand, SafeCommand, SensorSample, Setpoint};
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Duration;
+
+#[derive(Parser)]
+#[command(name = "horton-controller", about = "Horton's PIAW pose controller")]
+struct Args {
+    /// Config file [default: $HORTON_CONFIG, else config/horton.toml]
+    #[arg(long)]
+    config: Option<PathBuf>,
+}
+
+fn main() -> ExitCode {
+    match run(Args::parse()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(message) => {
+            eprintln!("horton-controller: {message}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(args: Args) -> Result<(), String> {
+    let path = horton_config::resolve_path(args.config.as_deref());
+    let config = horton_config::load(&path).map_err(|e| e.to_string())?;
+    let ns = horton_config::resolve_namespace(&config);
+    let mut controller = PoseController::new(
+        config.piaw_gains(),
+        config.robot.period_s(),
+        config.anti_windup(),
+    );
+
+    let e = |e: horton_bus::BusError| e.to_string();
+    let bus = Bus::join("horton-controller", &ns).map_err(e)?;
+    let pose_pub = bus.publisher::<PoseCommand>().map_err(e)?;
+    let sensor_sub = bus.subscriber::<SensorSample>(4).map_err(e)?;
+    let setpoint_sub = bus.subscriber::<Setpoint>(4).map_err(e)?;
+    let safe_sub = bus.subscriber::<SafeCommand>(4).map_err(e)?;
+    let waiter = Waiter::new().map_err(e)?;
+    let _a = waiter.attach(&sensor_sub).map_err(e)?;
+
+    println!(
+        "horton-controller: namespace {ns}, anti-windup {:?}",
+        config.anti_windup()
+    );
+    let mut setpoint: Option<Setpoint> = None;
+    let mut last_answered: Option<u64> = None;
+    let mut seq = 0u64;
+    loop {
+        if waiter.wait(Duration::from_millis(200)).map_err(e)? == Wake::Stop {
+            break;
+        }
+        if let Some(s) = setpoint_sub.latest().map_err(e)? {
+            setpoint = Some(s);
+        }
+        // The supervisor's answer to our last command: what the wires really got.
+        safe_sub
+            .drain(|c| {
+                if Some(c.sensor_seq) == last_answered {
+                    controller.report_applied(&c.duty);
+                }
+            })
+            .map_err(e)?;
+        // Answer only the newest sample: the supervisor has zeroed older ones.
+        let Some(sample) = sensor_sub.latest().map_err(e)? else {
+            continue;
+        };
+        let Some(sp) = setpoint else { continue };
+        let valid: [bool; LIMB_COUNT] = std::array::from_fn(|j| sample.angle_valid(j));
+        let duty = controller.step(&sp.angle_deg, &sample.angle_deg, valid);
+        pose_pub
+            .send(PoseCommand {
+                seq,
+                stamp_ns: monotonic_ns(),
+                sensor_seq: sample.seq,
+                duty,
+            })
+            .map_err(e)?;
+        last_answered = Some(sample.seq);
+        seq += 1;
+    }
+    println!("horton-controller: stopping after {seq} pose commands");
+    Ok(())
+}

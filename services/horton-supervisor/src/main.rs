@@ -1,1 +1,117 @@
-fn main() {}
+//! horton-supervisor: for each sensor sample, exactly one `SafeCommand`,
+//! gated by `horton_safety::Supervisor::gate` (the safety rule lives there,
+//! in crates/horton-safety/src/gate.rs). This file only wires topics to it.
+
+mod pairing;
+
+use clap::Parser;
+use horton_bus::{Bus, Waiter, Wake, monotonic_ns};
+use horton_msgs::{PoseCommand, SafeCommand, SensorSample};
+use horton_safety::Supervisor;
+use pairing::Pairing;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Duration;
+
+/// Exit code for a config the supervisor refuses (the launcher does not restart it).
+const EXIT_REFUSED: u8 = 78;
+
+#[derive(Parser)]
+#[command(name = "horton-supervisor", about = "Horton's safety supervisor")]
+struct Args {
+    /// Config file [default: $HORTON_CONFIG, else config/horton.toml]
+    #[arg(long)]
+    config: Option<PathBuf>,
+}
+
+fn main() -> ExitCode {
+    match run(Args::parse()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err((code, message)) => {
+            eprintln!("horton-supervisor: {message}");
+            ExitCode::from(code)
+        }
+    }
+}
+
+fn run(args: Args) -> Result<(), (u8, String)> {
+    let path = horton_config::resolve_path(args.config.as_deref());
+    let config = horton_config::load(&path).map_err(|e| (EXIT_REFUSED, e.to_string()))?;
+    let mut supervisor = Supervisor::new(
+        config.thermal_models(),
+        config.supervisor_limits(),
+        config.supervisor.start_armed,
+    )
+    .map_err(|report| {
+        (
+            EXIT_REFUSED,
+            format!(
+                "refusing to run: {} fails verification: {}",
+                path.display(),
+                report.failures().join("; ")
+            ),
+        )
+    })?;
+
+    let ns = horton_config::resolve_namespace(&config);
+    let bus_err = |e: horton_bus::BusError| (3, e.to_string());
+    let bus = Bus::join("horton-supervisor", &ns).map_err(bus_err)?;
+    let safe_topic = bus.topic::<SafeCommand>().map_err(bus_err)?;
+    // Only one gate may feed the driver: refuse a safe_cmd that allows more.
+    if safe_topic.max_publishers() != 1 {
+        return Err((
+            EXIT_REFUSED,
+            format!(
+                "{} allows {} publishers; the supervisor must be its only one. Another program created it with other settings",
+                safe_topic.name(),
+                safe_topic.max_publishers()
+            ),
+        ));
+    }
+    let safe_pub = safe_topic.publisher().map_err(bus_err)?;
+    let sensor_sub = bus.subscriber::<SensorSample>(16).map_err(bus_err)?;
+    let pose_sub = bus.subscriber::<PoseCommand>(16).map_err(bus_err)?;
+    let waiter = Waiter::new().map_err(bus_err)?;
+    let _a = waiter.attach(&sensor_sub).map_err(bus_err)?;
+    let _b = waiter.attach(&pose_sub).map_err(bus_err)?;
+
+    let wait_ns = (config.supervisor.pose_cmd_wait_s * 1e9) as u64;
+    let mut pairing = Pairing::new(wait_ns);
+    println!(
+        "horton-supervisor: namespace {ns}, T_max {} C, gamma {}, bound horizon {:.3} s, {}",
+        config.supervisor.t_max_c,
+        config.supervisor.gamma,
+        supervisor.limits().bound_horizon_s(),
+        if supervisor.is_armed() {
+            "armed"
+        } else {
+            "disarmed"
+        }
+    );
+
+    let mut answers = Vec::with_capacity(4);
+    let mut published: u64 = 0;
+    loop {
+        let now = monotonic_ns();
+        let timeout = pairing
+            .time_left_ns(now)
+            .map_or(Duration::from_millis(100), Duration::from_nanos);
+        if waiter.wait(timeout).map_err(bus_err)? == Wake::Stop {
+            break;
+        }
+        sensor_sub
+            .drain(|s| answers.extend(pairing.on_sensor(s, monotonic_ns())))
+            .map_err(bus_err)?;
+        pose_sub
+            .drain(|c| answers.extend(pairing.on_pose_cmd(c)))
+            .map_err(bus_err)?;
+        answers.extend(pairing.on_time(monotonic_ns()));
+        for (sample, request) in answers.drain(..) {
+            let cmd = supervisor.gate(&sample, request.as_ref(), monotonic_ns());
+            safe_pub.send(cmd).map_err(bus_err)?;
+            published += 1;
+        }
+    }
+    println!("horton-supervisor: stopping after {published} safe commands");
+    Ok(())
+}

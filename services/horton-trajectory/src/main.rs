@@ -1,1 +1,80 @@
-fn main() {}
+//! horton-trajectory: publishes the configured piecewise-linear setpoint
+//! trajectory at `trajectory.rate_hz`. Time runs from the run's start
+//! (`$HORTON_RUN_START_NS`), so a restarted player picks up where the run is.
+
+use clap::Parser;
+use horton_bus::{Bus, Waiter, Wake, monotonic_ns, run_start_ns};
+use horton_msgs::Setpoint;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Duration;
+
+#[derive(Parser)]
+#[command(
+    name = "horton-trajectory",
+    about = "Horton's setpoint trajectory player"
+)]
+struct Args {
+    /// Config file [default: $HORTON_CONFIG, else config/horton.toml]
+    #[arg(long)]
+    config: Option<PathBuf>,
+}
+
+fn main() -> ExitCode {
+    match run(Args::parse()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(message) => {
+            eprintln!("horton-trajectory: {message}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(args: Args) -> Result<(), String> {
+    let path = horton_config::resolve_path(args.config.as_deref());
+    let config = horton_config::load(&path).map_err(|e| e.to_string())?;
+    let trajectory = config.trajectory()?;
+    let ns = horton_config::resolve_namespace(&config);
+    let e = |e: horton_bus::BusError| e.to_string();
+    let bus = Bus::join("horton-trajectory", &ns).map_err(e)?;
+    let publisher = bus.publisher::<Setpoint>().map_err(e)?;
+    let waiter = Waiter::new().map_err(e)?;
+
+    let start_ns = run_start_ns();
+    let period_ns = (1e9 / config.trajectory.rate_hz) as u64;
+    println!(
+        "horton-trajectory: namespace {ns}, {} waypoints over {:.1} s at {} Hz",
+        config.trajectory.waypoint.len(),
+        trajectory.span_s(),
+        config.trajectory.rate_hz
+    );
+    let mut seq = 0u64;
+    let mut next_ns = monotonic_ns();
+    loop {
+        let now = monotonic_ns();
+        if now >= next_ns {
+            let t_s = now.saturating_sub(start_ns) as f64 / 1e9;
+            let angle = trajectory.at(t_s);
+            publisher
+                .send(Setpoint {
+                    seq,
+                    stamp_ns: now,
+                    angle_deg: angle.map(|a| a as f32),
+                    _pad: 0,
+                })
+                .map_err(e)?;
+            seq += 1;
+            // Keep the rate without drifting; after a stall, skip what was missed.
+            next_ns += period_ns;
+            if next_ns <= now {
+                next_ns = now + period_ns;
+            }
+        }
+        let sleep = Duration::from_nanos(next_ns.saturating_sub(monotonic_ns()));
+        if waiter.wait(sleep).map_err(e)? == Wake::Stop {
+            break;
+        }
+    }
+    println!("horton-trajectory: stopping after {seq} setpoints");
+    Ok(())
+}

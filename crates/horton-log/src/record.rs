@@ -1,0 +1,128 @@
+//! What a log holds: samples of the five topics with their receive times, and
+//! session markers written each time a logger (re)opens the file.
+
+use horton_msgs::{DriverStats, PoseCommand, SafeCommand, SensorSample, Setpoint, Topic};
+
+/// The five recorded topics, in the order used by [`PerTopic`] and the docs.
+pub const TOPICS: [Topic; 5] = [
+    Topic::Sensor,
+    Topic::Setpoint,
+    Topic::PoseCmd,
+    Topic::SafeCmd,
+    Topic::DriverStats,
+];
+
+/// The position of `topic` in [`TOPICS`].
+pub const fn topic_index(topic: Topic) -> usize {
+    match topic {
+        Topic::Sensor => 0,
+        Topic::Setpoint => 1,
+        Topic::PoseCmd => 2,
+        Topic::SafeCmd => 3,
+        Topic::DriverStats => 4,
+    }
+}
+
+/// One value per recorded topic.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct PerTopic<T>(pub [T; 5]);
+
+impl<T> PerTopic<T> {
+    pub fn get(&self, topic: Topic) -> &T {
+        &self.0[topic_index(topic)]
+    }
+    pub fn get_mut(&mut self, topic: Topic) -> &mut T {
+        &mut self.0[topic_index(topic)]
+    }
+    /// Each topic with its value, in [`TOPICS`] order.
+    pub fn iter(&self) -> impl Iterator<Item = (Topic, &T)> {
+        TOPICS.iter().copied().zip(self.0.iter())
+    }
+}
+
+/// A sample of any recorded topic.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Sample {
+    Sensor(SensorSample),
+    Setpoint(Setpoint),
+    PoseCmd(PoseCommand),
+    SafeCmd(SafeCommand),
+    DriverStats(DriverStats),
+}
+
+impl Sample {
+    pub const fn topic(&self) -> Topic {
+        match self {
+            Sample::Sensor(_) => Topic::Sensor,
+            Sample::Setpoint(_) => Topic::Setpoint,
+            Sample::PoseCmd(_) => Topic::PoseCmd,
+            Sample::SafeCmd(_) => Topic::SafeCmd,
+            Sample::DriverStats(_) => Topic::DriverStats,
+        }
+    }
+
+    /// The publisher's sequence number.
+    pub const fn seq(&self) -> u64 {
+        match self {
+            Sample::Sensor(s) => s.seq,
+            Sample::Setpoint(s) => s.seq,
+            Sample::PoseCmd(s) => s.seq,
+            Sample::SafeCmd(s) => s.seq,
+            Sample::DriverStats(s) => s.seq,
+        }
+    }
+}
+
+impl From<SensorSample> for Sample {
+    fn from(s: SensorSample) -> Self {
+        Sample::Sensor(s)
+    }
+}
+impl From<Setpoint> for Sample {
+    fn from(s: Setpoint) -> Self {
+        Sample::Setpoint(s)
+    }
+}
+impl From<PoseCommand> for Sample {
+    fn from(s: PoseCommand) -> Self {
+        Sample::PoseCmd(s)
+    }
+}
+impl From<SafeCommand> for Sample {
+    fn from(s: SafeCommand) -> Self {
+        Sample::SafeCmd(s)
+    }
+}
+impl From<DriverStats> for Sample {
+    fn from(s: DriverStats) -> Self {
+        Sample::DriverStats(s)
+    }
+}
+
+/// Who opened the log and with which config. The first record of a file is
+/// one; a restarted logger appends another, so the gap between the last
+/// sample before it and `start_mono_ns` is the time nothing was recorded.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Session {
+    /// CLOCK_MONOTONIC when the writer opened the file (same clock as `recv_ns`).
+    pub start_mono_ns: u64,
+    /// Wall clock (Unix epoch) at the same moment, to place the run in time.
+    pub start_unix_ns: u64,
+    /// The writer's process id.
+    pub pid: u32,
+    /// The bus namespace recorded.
+    pub namespace: String,
+    /// The writing program and its version, e.g. `horton-logger 0.1.0`.
+    pub writer: String,
+    /// The full config the stack ran with, as TOML.
+    pub config_toml: String,
+}
+
+/// One record of the log.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Record {
+    /// A sample as received, at `recv_ns` (CLOCK_MONOTONIC).
+    Sample { recv_ns: u64, sample: Sample },
+    /// A writer opened the file here.
+    Session(Session),
+}

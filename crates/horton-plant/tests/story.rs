@@ -1,0 +1,174 @@
+//! The default plant against the paper's story (issue 3, item 10): what is
+//! reachable at T_max, and a lockstep closed loop (PIAW + the supervisor's
+//! bound, written out here from DESIGN.md section 4) over the 130 s run.
+
+use horton_control::{AntiWindupSource, PiawGains, PoseController};
+use horton_msgs::{LIMB_COUNT, LIMB_NAMES, SMA_COUNT, SMA_NAMES};
+use horton_plant::{Plant, PlantParams, Push, WireThermal};
+
+const T_MAX_C: f64 = 90.0;
+
+#[test]
+fn reachable_bends_at_t_max() {
+    let p = PlantParams::horton_default();
+    println!("limb  reachable at T_max = 90 C   (at full duty)");
+    for (j, name) in LIMB_NAMES.iter().enumerate() {
+        let (lo, hi) = p.reachable_range_deg(j, T_MAX_C);
+        let (flo, fhi) = p.reachable_range_deg(j, f64::INFINITY);
+        println!("{name:4}  [{lo:7.2}, {hi:6.2}] deg      ([{flo:7.2}, {fhi:6.2}])");
+        assert!(lo < hi);
+        // T_max costs stroke: full duty reaches further.
+        assert!(flo < lo && fhi > hi);
+    }
+    let (s1_lo, _) = p.reachable_range_deg(3, T_MAX_C);
+    assert!(
+        s1_lo > -8.0,
+        "S1 cannot bend to -8 deg against gravity at T_max: {s1_lo}"
+    );
+    for j in [0, 1, 2] {
+        let (lo, hi) = p.reachable_range_deg(j, T_MAX_C);
+        assert!(lo < -20.0 && hi > 20.0, "legs reach +-20 deg");
+    }
+    // A -25 deg push on L3 leaves it at most this much bend at T_max.
+    let (_, l3_hi) = p.reachable_range_deg(2, T_MAX_C);
+    println!("L3 under a -25 deg push: at most {:.2} deg", l3_hi - 25.0);
+    assert!(l3_hi - 25.0 < 5.0);
+}
+
+/// The supervisor's bound for one wire (DESIGN.md section 4), with the
+/// model rediscretized to the longest hold `h`.
+fn u_max(m: &WireThermal, gamma: f64, t_c: f64) -> f64 {
+    (T_MAX_C - m.a3 - m.a1 * ((1.0 - gamma) * T_MAX_C + gamma * t_c)) / m.a2
+}
+
+struct Outcome {
+    max_temp_c: [f64; SMA_COUNT],
+    limited_s: [f64; SMA_COUNT],
+    /// |angle - setpoint| averaged over a window, per limb.
+    err_settled: [f64; LIMB_COUNT],
+    err_recovered: [f64; LIMB_COUNT],
+    /// Time after the push ends until L3 stays within 1 deg.
+    l3_recovery_s: f64,
+    /// Largest L3 bend above its setpoint after the push.
+    l3_overshoot_deg: f64,
+}
+
+fn closed_loop(anti_windup: AntiWindupSource, k_a: f64) -> Outcome {
+    const DT_S: f64 = 0.01;
+    const GAMMA: f64 = 0.2;
+    let mut params = PlantParams::horton_default();
+    params.pushes = vec![Push {
+        start_s: 40.0,
+        end_s: 77.0,
+        limb: 2,
+        size_deg: -25.0,
+    }];
+    let models: Vec<WireThermal> = params
+        .wires
+        .iter()
+        .map(|w| w.thermal.rediscretize(0.04))
+        .collect();
+    let mut plant = Plant::new(params).unwrap();
+    let g = PiawGains {
+        k_p: 0.02,
+        k_i: 0.01,
+        k_a,
+    };
+    let mut ctl = PoseController::new([g; LIMB_COUNT], DT_S, anti_windup);
+    let setpoint: [f32; LIMB_COUNT] = [10.0, -5.0, 8.0, -10.0, 5.0];
+    let mut out = Outcome {
+        max_temp_c: [0.0; SMA_COUNT],
+        limited_s: [0.0; SMA_COUNT],
+        err_settled: [0.0; LIMB_COUNT],
+        err_recovered: [0.0; LIMB_COUNT],
+        l3_recovery_s: 0.0,
+        l3_overshoot_deg: 0.0,
+    };
+    let mut l3_last_out = 77.0;
+    let n = (130.0 / DT_S) as usize;
+    for k in 0..n {
+        let t_s = k as f64 * DT_S;
+        let temps = plant.temps_c();
+        let angles = plant.angles_deg().map(|a| a as f32);
+        let request = ctl.step(&setpoint, &angles, [true; LIMB_COUNT]);
+        let mut duty = [0.0f32; SMA_COUNT];
+        for w in 0..SMA_COUNT {
+            let bound = u_max(&models[w], GAMMA, temps[w]);
+            let v = f64::from(request[w]);
+            duty[w] = v.min(bound).clamp(0.0, 1.0) as f32;
+            if bound < v {
+                out.limited_s[w] += DT_S;
+            }
+        }
+        ctl.report_applied(&duty);
+        plant.step(&duty, DT_S, t_s);
+        for (m, t) in out.max_temp_c.iter_mut().zip(plant.temps_c()) {
+            *m = m.max(t);
+        }
+        let err = |j: usize| (plant.angles_deg()[j] - f64::from(setpoint[j])).abs();
+        for j in 0..LIMB_COUNT {
+            if (30.0..40.0).contains(&t_s) {
+                out.err_settled[j] += err(j) / 1000.0;
+            }
+            if (120.0..130.0).contains(&t_s) {
+                out.err_recovered[j] += err(j) / 1000.0;
+            }
+        }
+        if t_s >= 77.0 {
+            if err(2) > 1.0 {
+                l3_last_out = t_s;
+            }
+            let above = plant.angles_deg()[2] - f64::from(setpoint[2]);
+            out.l3_overshoot_deg = out.l3_overshoot_deg.max(above);
+        }
+    }
+    out.l3_recovery_s = l3_last_out - 77.0;
+    out
+}
+
+fn print(name: &str, o: &Outcome) {
+    println!("{name}:");
+    for (w, name) in SMA_NAMES.iter().enumerate() {
+        println!(
+            "  {name:4} max {:6.2} C, limited {:6.2} s",
+            o.max_temp_c[w], o.limited_s[w]
+        );
+    }
+    for (j, name) in LIMB_NAMES.iter().enumerate() {
+        println!(
+            "  {name:3} mean |error| 30-40 s {:5.2} deg, 120-130 s {:5.2} deg",
+            o.err_settled[j], o.err_recovered[j]
+        );
+    }
+    println!(
+        "  L3 back within 1 deg {:.2} s after the push, overshoot {:.2} deg",
+        o.l3_recovery_s, o.l3_overshoot_deg
+    );
+}
+
+#[test]
+fn closed_loop_tells_the_papers_story() {
+    let paper = closed_loop(AntiWindupSource::OwnSaturation, 0.0);
+    let applied = closed_loop(AntiWindupSource::AppliedDuty, 20.0);
+    print("K_A = 0 (paper)", &paper);
+    print("K_A = 20, applied duty", &applied);
+    for o in [&paper, &applied] {
+        // The supervisor's model is the plant's: no wire passes T_max.
+        for (name, t) in SMA_NAMES.iter().zip(o.max_temp_c) {
+            assert!(t <= T_MAX_C + 1e-6, "{name} {t}");
+        }
+        // S1- is held at its bound for most of the run, L3+ during the push.
+        assert!(o.limited_s[7] > 60.0, "S1- limited {} s", o.limited_s[7]);
+        assert!(o.limited_s[4] > 20.0, "L3+ limited {} s", o.limited_s[4]);
+        for j in [0, 1, 2, 4] {
+            assert!(o.err_settled[j] < 1.0, "{} settled", LIMB_NAMES[j]);
+            assert!(o.err_recovered[j] < 1.0, "{} recovered", LIMB_NAMES[j]);
+        }
+        assert!(o.err_settled[3] > 1.0, "S1 cannot reach its setpoint");
+    }
+    // The wound-up integrator keeps L3+ at its bound after the release and
+    // overshoots; the applied-duty anti-windup does neither as much.
+    assert!(applied.l3_recovery_s < 0.5 * paper.l3_recovery_s);
+    assert!(applied.l3_overshoot_deg < paper.l3_overshoot_deg);
+    assert!(applied.limited_s[4] < paper.limited_s[4]);
+}

@@ -1,0 +1,216 @@
+//! The gate: the one place in the project that builds a [`SafeCommand`].
+//!
+//! The rule, per wire i, for the latest sensor sample and the pose
+//! controller's request v (DESIGN.md sections 4 and 5):
+//!
+//! 1. A request that is missing, NaN or infinite counts as 0.
+//! 2. `u_max_i` comes from the wire's reading through the model rediscretized
+//!    to `sensor_age_max_s + hold_s`, aiming at `T_max - margin_c`.
+//! 3. `duty_i = clamp(min(v, u_max_i), 0, 1)`, rounded down to f32.
+//! 4. Zero for every wire if there is no request, the sample is stale, or the
+//!    supervisor is disarmed or emergency-stopped (latched until `arm`).
+//! 5. Zero for wire i if its reading is invalid, NaN, out of the sensor's
+//!    range, or frozen.
+
+use horton_msgs::{
+    FAULT_ALL_ZEROED, FAULT_DISARMED, FAULT_ESTOP, FAULT_NO_POSE_CMD, FAULT_REQUEST_NON_FINITE,
+    FAULT_REQUEST_OUT_OF_RANGE, FAULT_SENSOR_STALE, FAULT_TEMP_FROZEN, FAULT_TEMP_NAN,
+    FAULT_TEMP_OUT_OF_RANGE, PoseCommand, SMA_COUNT, SafeCommand, SensorSample, fault_wire_bit,
+    limited_bit,
+};
+
+use crate::bound::{SupervisorLimits, f32_at_most, u_max};
+use crate::frozen::FrozenDetector;
+use crate::model::ThermalModel;
+use crate::verify::{VerifyReport, verify};
+
+/// The safety supervisor's state: the models at the bound's horizon, the
+/// limits, the frozen detectors, the output sequence and the arm state.
+#[derive(Debug, Clone)]
+pub struct Supervisor {
+    models: [ThermalModel; SMA_COUNT],
+    limits: SupervisorLimits,
+    frozen: [FrozenDetector; SMA_COUNT],
+    /// When the last command was issued, and its duties (for the frozen detectors).
+    last_issued: Option<(u64, [f32; SMA_COUNT])>,
+    seq: u64,
+    armed: bool,
+    estopped: bool,
+}
+
+impl Supervisor {
+    /// A supervisor for `models_at_fit_dt` (as fitted) under `limits`, or the
+    /// verification report if the configuration fails [`verify`].
+    #[allow(clippy::result_large_err)] // built once at start-up; the report is the useful error
+    pub fn new(
+        models_at_fit_dt: [ThermalModel; SMA_COUNT],
+        limits: SupervisorLimits,
+        armed: bool,
+    ) -> Result<Supervisor, VerifyReport> {
+        let report = verify(&models_at_fit_dt, &limits);
+        if !report.passes() {
+            return Err(report);
+        }
+        Ok(Supervisor {
+            models: core::array::from_fn(|i| report.wires[i].model),
+            limits,
+            frozen: models_at_fit_dt.map(|m| {
+                FrozenDetector::new(
+                    m,
+                    limits.hold_s,
+                    limits.frozen_window_s,
+                    limits.frozen_threshold_c,
+                )
+            }),
+            last_issued: None,
+            seq: 0,
+            armed,
+            estopped: false,
+        })
+    }
+
+    /// Arms the supervisor and clears a latched emergency stop.
+    pub fn arm(&mut self) {
+        self.armed = true;
+        self.estopped = false;
+    }
+    pub fn disarm(&mut self) {
+        self.armed = false;
+    }
+    /// Zeroes every wire until [`Supervisor::arm`] is called.
+    pub fn estop(&mut self) {
+        self.estopped = true;
+        self.armed = false;
+    }
+    pub fn is_armed(&self) -> bool {
+        self.armed && !self.estopped
+    }
+    pub fn is_estopped(&self) -> bool {
+        self.estopped
+    }
+    pub fn limits(&self) -> &SupervisorLimits {
+        &self.limits
+    }
+    /// The models at the bound's horizon, as the gate uses them.
+    pub fn models(&self) -> &[ThermalModel; SMA_COUNT] {
+        &self.models
+    }
+
+    /// Gates `request` (None: no fresh pose command) against `sensor`, the
+    /// latest sample, at time `now_ns`. Every output duty is finite and in
+    /// [0, 1]. `u_max` is reported as computed (it may lie outside [0, 1]),
+    /// rounded down to f32, and is 0 for a wire whose reading is not trusted.
+    /// `limited` bit i: the request was above `u_max` and the bound set the
+    /// duty (never set on a wire zeroed for another reason).
+    pub fn gate(
+        &mut self,
+        sensor: &SensorSample,
+        request: Option<&PoseCommand>,
+        now_ns: u64,
+    ) -> SafeCommand {
+        let readings = self.read_temperatures(sensor, now_ns);
+
+        let mut faults = 0;
+        if request.is_none() {
+            faults |= FAULT_NO_POSE_CMD;
+        }
+        // A stamp in the future counts as age 0.
+        let age_s = now_ns.saturating_sub(sensor.stamp_ns) as f64 / 1e9;
+        if age_s > self.limits.sensor_age_max_s {
+            faults |= FAULT_SENSOR_STALE;
+        }
+        if self.estopped {
+            faults |= FAULT_ESTOP | FAULT_DISARMED;
+        } else if !self.armed {
+            faults |= FAULT_DISARMED;
+        }
+        let all_zero = faults & FAULT_ALL_ZEROED != 0;
+
+        let requested = request.map_or([f32::NAN; SMA_COUNT], |r| r.duty);
+        let mut duty = [0.0f32; SMA_COUNT];
+        let mut bounds = [0.0f32; SMA_COUNT];
+        let mut limited = 0;
+        for i in 0..SMA_COUNT {
+            // Non-finite first: f32::min and f64::min return the other operand on NaN.
+            let v = if requested[i].is_finite() {
+                if !(0.0..=1.0).contains(&requested[i]) {
+                    faults |= FAULT_REQUEST_OUT_OF_RANGE;
+                }
+                f64::from(requested[i])
+            } else {
+                if request.is_some() {
+                    faults |= FAULT_REQUEST_NON_FINITE;
+                }
+                0.0
+            };
+            let t_c = match readings[i] {
+                Ok(t_c) => t_c,
+                Err(why) => {
+                    faults |= fault_wire_bit(i) | why;
+                    continue;
+                }
+            };
+            let bound = u_max(
+                &self.models[i],
+                self.limits.t_bound_c(),
+                self.limits.gamma,
+                t_c,
+            );
+            bounds[i] = f32_at_most(bound);
+            if all_zero {
+                continue;
+            }
+            if v > bound {
+                limited |= limited_bit(i);
+            }
+            let cut = if v <= bound { v } else { bound };
+            // NaN-proof clamp to [0, 1]: a NaN bound gives 0.
+            duty[i] = f32_at_most(if cut >= 0.0 { cut.min(1.0) } else { 0.0 });
+        }
+
+        self.last_issued = Some((now_ns, duty));
+        let seq = self.seq;
+        self.seq = self.seq.wrapping_add(1);
+        SafeCommand {
+            seq,
+            stamp_ns: now_ns,
+            sensor_seq: sensor.seq,
+            duty,
+            u_max: bounds,
+            requested,
+            limited,
+            faults,
+        }
+    }
+
+    /// Each wire's trusted reading, or the fault bit saying why it is not.
+    /// Runs the frozen detectors forward over the duties issued since the
+    /// last call.
+    fn read_temperatures(
+        &mut self,
+        sensor: &SensorSample,
+        now_ns: u64,
+    ) -> [Result<f64, u32>; SMA_COUNT] {
+        if let Some((then_ns, duty)) = self.last_issued {
+            let elapsed_s = now_ns.saturating_sub(then_ns) as f64 / 1e9;
+            for (det, &u) in self.frozen.iter_mut().zip(&duty) {
+                det.advance(elapsed_s, f64::from(u));
+            }
+        }
+        let l = &self.limits;
+        core::array::from_fn(|i| {
+            let t = sensor.temperature_c[i];
+            let why = if !sensor.temperature_valid(i) || t.is_nan() {
+                FAULT_TEMP_NAN
+            } else if !(l.temp_min_c..=l.temp_max_c).contains(&f64::from(t)) {
+                FAULT_TEMP_OUT_OF_RANGE
+            } else if self.frozen[i].observe(t, sensor.stamp_ns) {
+                return Err(FAULT_TEMP_FROZEN);
+            } else {
+                return Ok(f64::from(t));
+            };
+            self.frozen[i].reset();
+            Err(why)
+        })
+    }
+}

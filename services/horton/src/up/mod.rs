@@ -1,0 +1,415 @@
+//! `horton up`: create the services, start every process, watch and restart
+//! them, print a status line a second, and stop in the safe order.
+
+pub mod child;
+pub mod status;
+
+use crate::build_siblings::{bin_dir, ensure_built};
+use child::{ChildEnv, ServiceSpec, State, Supervised};
+use horton_bus::{Bus, Waiter, Wake};
+use horton_config::Config;
+use horton_msgs::{DriverStats, SafeCommand, SensorSample};
+use status::Status;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+/// Exit codes of `horton up`.
+pub const EXIT_OK: i32 = 0;
+pub const EXIT_VERIFY_FAILED: i32 = 1;
+pub const EXIT_BAD_CONFIG: i32 = 2;
+pub const EXIT_SERVICE_FAILED: i32 = 3;
+
+#[derive(Debug, Clone, Default)]
+pub struct UpArgs {
+    pub config: Option<PathBuf>,
+    pub duration_s: Option<f64>,
+    pub log_dir: Option<PathBuf>,
+    pub controller: Option<String>,
+    pub port: Option<String>,
+}
+
+/// The order in which services stop: the controller first, then the driver
+/// (which sends zeros on its way out), then the rest, the robot last.
+const STOP_ORDER: [&str; 6] = [
+    "controller",
+    "driver",
+    "trajectory",
+    "supervisor",
+    "logger",
+    "sim",
+];
+
+fn new_run_dir() -> PathBuf {
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs())
+        .unwrap_or(0);
+    let (y, mo, d, h, mi, s) = civil_utc(secs);
+    let base = PathBuf::from("runs").join(format!("{y:04}{mo:02}{d:02}-{h:02}{mi:02}{s:02}"));
+    let mut dir = base.clone();
+    let mut n = 1;
+    while dir.exists() {
+        dir = PathBuf::from(format!("{}-{n}", base.display()));
+        n += 1;
+    }
+    dir
+}
+
+/// UTC calendar fields of a Unix time (Howard Hinnant's civil_from_days).
+fn civil_utc(secs: u64) -> (i64, u32, u32, u32, u32, u32) {
+    let days = (secs / 86_400) as i64;
+    let rem = secs % 86_400;
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = (doy - (153 * mp + 2) / 5 + 1) as u32;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 } as u32;
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    (
+        y,
+        m,
+        d,
+        (rem / 3600) as u32,
+        (rem % 3600 / 60) as u32,
+        (rem % 60) as u32,
+    )
+}
+
+fn absolute(p: &Path) -> PathBuf {
+    if p.is_absolute() {
+        p.to_path_buf()
+    } else {
+        std::env::current_dir().unwrap_or_default().join(p)
+    }
+}
+
+/// Loads and verifies the config: the exit code on failure, after printing why.
+pub fn load_verified(path: &Path) -> Result<Config, i32> {
+    let config = match horton_config::load(path) {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("horton: {e}");
+            return Err(EXIT_BAD_CONFIG);
+        }
+    };
+    let report = config.verify();
+    if !report.passes() {
+        eprintln!(
+            "horton: {} fails verification; nothing was started:",
+            path.display()
+        );
+        for line in report.failures() {
+            eprintln!("  {line}");
+        }
+        eprintln!(
+            "  (run `horton verify --config {}` for the full table)",
+            path.display()
+        );
+        return Err(EXIT_VERIFY_FAILED);
+    }
+    Ok(config)
+}
+
+fn specs(config: &Config, args: &UpArgs, log_dir: &Path) -> Result<Vec<ServiceSpec>, String> {
+    let bin = bin_dir();
+    let p = &config.services;
+    let log = log_dir.display().to_string();
+    let start_sim = config.robot.is_sim() && args.port.is_none();
+    let port = match (&args.port, start_sim) {
+        (Some(port), _) => port.clone(),
+        (None, true) => log_dir.join("robot.pty").display().to_string(),
+        (None, false) => config.robot.port.clone(),
+    };
+    let mut specs = vec![ServiceSpec {
+        name: "logger",
+        program: bin.join("horton-logger"),
+        args: vec!["--log-dir".into(), log.clone()],
+        policy: p.logger.clone(),
+    }];
+    if start_sim {
+        specs.push(ServiceSpec {
+            name: "sim",
+            program: bin.join("horton-sim"),
+            args: vec!["--log-dir".into(), log.clone()],
+            policy: p.sim.clone(),
+        });
+    }
+    specs.push(ServiceSpec {
+        name: "supervisor",
+        program: bin.join("horton-supervisor"),
+        args: vec![],
+        policy: p.supervisor.clone(),
+    });
+    specs.push(ServiceSpec {
+        name: "driver",
+        program: bin.join("horton-driver"),
+        args: vec!["--port".into(), port],
+        policy: p.driver.clone(),
+    });
+    specs.push(ServiceSpec {
+        name: "trajectory",
+        program: bin.join("horton-trajectory"),
+        args: vec![],
+        policy: p.trajectory.clone(),
+    });
+    let (program, cargs) = match &args.controller {
+        Some(cmdline) => {
+            let words = shlex::split(cmdline)
+                .filter(|w| !w.is_empty())
+                .ok_or_else(|| {
+                    format!(
+                        "--controller '{cmdline}': cannot split into words (unbalanced quotes?)"
+                    )
+                })?;
+            (PathBuf::from(&words[0]), words[1..].to_vec())
+        }
+        None => (bin.join("horton-controller"), vec![]),
+    };
+    specs.push(ServiceSpec {
+        name: "controller",
+        program,
+        args: cargs,
+        policy: p.controller.clone(),
+    });
+    Ok(specs)
+}
+
+pub fn run(args: UpArgs) -> i32 {
+    let config_path = absolute(&horton_config::resolve_path(args.config.as_deref()));
+    let config = match load_verified(&config_path) {
+        Ok(c) => c,
+        Err(code) => return code,
+    };
+    if let Err(e) = ensure_built() {
+        eprintln!("horton: {e}");
+        return EXIT_SERVICE_FAILED;
+    }
+    let log_dir = absolute(&args.log_dir.clone().unwrap_or_else(new_run_dir));
+    if let Err(e) = std::fs::create_dir_all(&log_dir) {
+        eprintln!(
+            "horton: cannot create the log directory {}: {e}",
+            log_dir.display()
+        );
+        return EXIT_SERVICE_FAILED;
+    }
+    let _ = std::fs::copy(&config_path, log_dir.join("config.toml"));
+    let namespace = horton_config::resolve_namespace(&config);
+
+    // Create every service first, with the stack's settings, and hold them.
+    let bus = match Bus::join("horton-launcher", &namespace) {
+        Ok(b) => b,
+        Err(e) => {
+            eprintln!("horton: {e}");
+            return EXIT_SERVICE_FAILED;
+        }
+    };
+    let topics = match bus.create_all() {
+        Ok(t) => t,
+        Err(e) => {
+            eprintln!("horton: {e}");
+            return EXIT_SERVICE_FAILED;
+        }
+    };
+    let subs = (|| {
+        Ok::<_, horton_bus::BusError>((
+            topics.sensor.subscriber(1024)?,
+            topics.safe_cmd.subscriber(1024)?,
+            topics.driver_stats.subscriber(16)?,
+        ))
+    })();
+    let (sensor_sub, safe_sub, stats_sub) = match subs {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("horton: {e}");
+            return EXIT_SERVICE_FAILED;
+        }
+    };
+
+    let specs = match specs(&config, &args, &log_dir) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("horton: {e}");
+            return EXIT_BAD_CONFIG;
+        }
+    };
+    let env = ChildEnv {
+        namespace: namespace.clone(),
+        config_path: config_path.clone(),
+        log_dir: log_dir.clone(),
+        run_start_ns: horton_bus::monotonic_ns(),
+    };
+    let mut services: Vec<Supervised> = specs.into_iter().map(Supervised::new).collect();
+    println!(
+        "horton: namespace {namespace}, config {}, logs in {}{}",
+        config_path.display(),
+        log_dir.display(),
+        args.duration_s
+            .map(|d| format!(", for {d} s"))
+            .unwrap_or_default()
+    );
+    for s in services.iter_mut() {
+        if let Err(e) = s.start(&env) {
+            eprintln!("horton: {e}");
+            shutdown(&mut services);
+            return EXIT_SERVICE_FAILED;
+        }
+    }
+    println!(
+        "horton: started {}",
+        services
+            .iter()
+            .map(|s| format!("{} ({})", s.spec.name, s.pid().unwrap_or(0)))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+
+    let waiter = match Waiter::new() {
+        Ok(w) => w,
+        Err(e) => {
+            eprintln!("horton: {e}");
+            shutdown(&mut services);
+            return EXIT_SERVICE_FAILED;
+        }
+    };
+    let start = Instant::now();
+    let end = args.duration_s.map(|d| start + Duration::from_secs_f64(d));
+    let mut status = Status::default();
+    let mut next_line = start + Duration::from_secs(1);
+    let mut exit_code = EXIT_OK;
+    let tick = Duration::from_millis(20);
+    loop {
+        let now = Instant::now();
+        let timeout = end.map_or(tick, |e| e.saturating_duration_since(now).min(tick));
+        match waiter.wait(timeout) {
+            Ok(Wake::Stop) => {
+                println!("horton: stop requested");
+                break;
+            }
+            Ok(Wake::Ready) => {}
+            Err(e) => {
+                eprintln!("horton: {e}");
+                exit_code = EXIT_SERVICE_FAILED;
+                break;
+            }
+        }
+        let _ = sensor_sub.drain(|s: SensorSample| status.on_sensor(&s));
+        let _ = safe_sub.drain(|c: SafeCommand| status.on_safe_cmd(&c));
+        let _ = stats_sub.drain(|d: DriverStats| status.on_driver_stats(&d));
+
+        let now = Instant::now();
+        let mut fatal = None;
+        for s in services.iter_mut() {
+            if let Some(line) = s.poll(now) {
+                println!("horton: {line}");
+            }
+            if let Some(result) = s.restart_if_due(now, &env) {
+                match result {
+                    Ok(line) => println!("horton: {line}"),
+                    Err(e) => {
+                        eprintln!("horton: {e}");
+                        fatal = Some(s.spec.name);
+                    }
+                }
+            }
+            if s.state == State::Failed && matches!(s.spec.name, "driver" | "supervisor" | "sim") {
+                fatal = Some(s.spec.name);
+            }
+        }
+        if let Some(name) = fatal {
+            eprintln!("horton: {name} has failed; stopping everything safely");
+            exit_code = EXIT_SERVICE_FAILED;
+            break;
+        }
+        if now >= next_line {
+            let up: Vec<&str> = services
+                .iter()
+                .filter(|s| s.state == State::Running)
+                .map(|s| s.spec.name)
+                .collect();
+            println!(
+                "{}",
+                status.line(
+                    now.duration_since(start).as_secs_f64(),
+                    Duration::from_secs(1),
+                    &up.join(",")
+                )
+            );
+            next_line += Duration::from_secs(1);
+        }
+        if end.is_some_and(|e| now >= e) {
+            println!("horton: --duration reached");
+            break;
+        }
+    }
+    if services.iter().any(|s| s.state == State::Failed) {
+        exit_code = EXIT_SERVICE_FAILED;
+    }
+    shutdown(&mut services);
+    let _ = sensor_sub.drain(|s: SensorSample| status.on_sensor(&s));
+    let _ = safe_sub.drain(|c: SafeCommand| status.on_safe_cmd(&c));
+    print_summary(&status, &services, start.elapsed());
+    drop(topics);
+    exit_code
+}
+
+fn shutdown(services: &mut [Supervised]) {
+    for name in STOP_ORDER {
+        for s in services.iter_mut().filter(|s| s.spec.name == name) {
+            s.stop(Duration::from_secs(3));
+        }
+    }
+}
+
+fn print_summary(status: &Status, services: &[Supervised], elapsed: Duration) {
+    println!("horton: summary after {:.1} s", elapsed.as_secs_f64());
+    println!(
+        "  sensor samples {}, safe commands {}",
+        status.total_sensor_samples, status.total_safe_cmds
+    );
+    if let Some(d) = &status.driver {
+        println!(
+            "  driver: {} cycles, {} missed their period, worst 1 s window p99 {:.2} ms, max {:.2} ms; frames ok {}, bad CRC {}, malformed {}, dropped bytes {}, keep-alive zeros {}",
+            d.cycles_total,
+            d.missed_total,
+            status.worst_p99_ns as f64 / 1e6,
+            status.worst_max_ns as f64 / 1e6,
+            d.frames_ok_total,
+            d.bad_crc_total,
+            d.malformed_total,
+            d.dropped_bytes_total,
+            d.keepalive_total
+        );
+    }
+    println!(
+        "  wires limited by the supervisor: {}",
+        status::wire_list(status.limited_ever)
+    );
+    println!(
+        "  gaps: sensor {}, safe_cmd {}",
+        status.sensor_gaps.gaps, status.safe_cmd_gaps.gaps
+    );
+    for s in services {
+        println!(
+            "  {:<10} {:<9} restarts {:<3} last exit {}",
+            s.spec.name,
+            s.state.as_str(),
+            s.restarts,
+            s.last_exit.as_deref().unwrap_or("-")
+        );
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn civil_time_is_right() {
+        assert_eq!(civil_utc(0), (1970, 1, 1, 0, 0, 0));
+        // 2026-12-12T06:56:16Z
+        assert_eq!(civil_utc(1_797_058_576), (2026, 12, 12, 6, 56, 16));
+    }
+}
