@@ -1,1 +1,288 @@
+//! Harness for the system tests: builds the real binaries, runs `horton up`
+//! in its own namespace and log directory, and reads the robot's ground truth.
+//!
+//! Every run gets a unique iceoryx2 namespace and log directory. Tests that
+//! judge timing take [`serial`] so they run one at a time within a test binary
+//! (cargo runs test binaries one after another).
 
+use std::collections::BTreeSet;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::sync::{Mutex, MutexGuard, OnceLock};
+use std::time::{Duration, Instant};
+
+pub use horton_sim::truth::{self, TruthRow};
+
+/// The repository root.
+pub fn repo_root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap()
+        .to_path_buf()
+}
+
+fn target_dir() -> PathBuf {
+    std::env::var_os("CARGO_TARGET_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| repo_root().join("target"))
+}
+
+/// Builds every binary of the workspace once per test process, in the
+/// profile the tests run in, and returns their directory.
+pub fn bin_dir() -> PathBuf {
+    static BUILT: OnceLock<PathBuf> = OnceLock::new();
+    BUILT
+        .get_or_init(|| {
+            let release = !cfg!(debug_assertions);
+            let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+            let mut cmd = Command::new(cargo);
+            cmd.current_dir(repo_root())
+                .args(["build", "--workspace", "--bins", "--quiet"]);
+            if release {
+                cmd.arg("--release");
+            }
+            let status = cmd
+                .status()
+                .expect("cannot run cargo to build the binaries");
+            assert!(status.success(), "building the workspace binaries failed");
+            target_dir().join(if release { "release" } else { "debug" })
+        })
+        .clone()
+}
+
+/// Holds the one-at-a-time lock for tests that judge timing.
+pub fn serial() -> MutexGuard<'static, ()> {
+    static LOCK: Mutex<()> = Mutex::new(());
+    LOCK.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// A fresh directory under target/system-tests for one run.
+pub fn run_dir(name: &str) -> PathBuf {
+    let dir = target_dir()
+        .join("system-tests")
+        .join(format!("{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// A unique namespace for a test.
+pub fn namespace(name: &str) -> String {
+    format!("t_{name}_{}", std::process::id())
+}
+
+/// Writes a copy of the default config into `dir` with the namespace set
+/// and `edit` applied to the text; returns its path.
+pub fn write_config(dir: &Path, ns: &str, edit: impl FnOnce(String) -> String) -> PathBuf {
+    let text = std::fs::read_to_string(repo_root().join("config/horton.toml")).unwrap();
+    let text = text.replacen(
+        "namespace = \"horton\"",
+        &format!("namespace = \"{ns}\""),
+        1,
+    );
+    let path = dir.join("test.toml");
+    std::fs::write(&path, edit(text)).unwrap();
+    path
+}
+
+/// Files under /dev/shm that iceoryx2 made (one global management segment
+/// is shared by every run on the machine and stays).
+pub fn iceoryx_shm_files() -> BTreeSet<String> {
+    std::fs::read_dir("/dev/shm")
+        .map(|d| {
+            d.filter_map(|e| e.ok())
+                .map(|e| e.file_name().to_string_lossy().to_string())
+                .filter(|n| n.starts_with("iox2_") && !n.ends_with(".global_mgmt"))
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
+/// Node directories iceoryx2 keeps under /tmp/iceoryx2/nodes.
+pub fn iceoryx_node_dirs() -> BTreeSet<String> {
+    std::fs::read_dir("/tmp/iceoryx2/nodes")
+        .map(|d| {
+            d.filter_map(|e| e.ok())
+                .map(|e| e.file_name().to_string_lossy().to_string())
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
+/// Pids of live processes whose environment has `HORTON_NS=<ns>` (children of a run).
+pub fn processes_in_namespace(ns: &str) -> Vec<u32> {
+    let needle = format!("HORTON_NS={ns}\0");
+    let mut pids = Vec::new();
+    for entry in std::fs::read_dir("/proc").unwrap().flatten() {
+        let Ok(pid) = entry.file_name().to_string_lossy().parse::<u32>() else {
+            continue;
+        };
+        if pid == std::process::id() {
+            continue;
+        }
+        // Zombies have no environment to read; they are dead.
+        let Ok(stat) = std::fs::read_to_string(format!("/proc/{pid}/stat")) else {
+            continue;
+        };
+        if stat
+            .rsplit(')')
+            .next()
+            .is_some_and(|rest| rest.trim_start().starts_with('Z'))
+        {
+            continue;
+        }
+        if let Ok(env) = std::fs::read(format!("/proc/{pid}/environ"))
+            && env.windows(needle.len()).any(|w| w == needle.as_bytes())
+        {
+            pids.push(pid);
+        }
+    }
+    pids
+}
+
+/// Polls `condition` until it holds or `timeout` passes; panics with `what`.
+pub fn wait_until(timeout: Duration, what: &str, mut condition: impl FnMut() -> bool) {
+    let deadline = Instant::now() + timeout;
+    while !condition() {
+        assert!(
+            Instant::now() < deadline,
+            "timed out after {:?} waiting for {what}",
+            timeout
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// A `horton up` run.
+pub struct Up {
+    pub ns: String,
+    pub dir: PathBuf,
+    pub config: PathBuf,
+    child: Option<Child>,
+}
+
+impl Up {
+    /// Starts `horton up --config <config> --log-dir <dir>/run` plus `extra` args.
+    pub fn start(ns: &str, dir: &Path, config: &Path, extra: &[&str]) -> Up {
+        let bin = bin_dir();
+        let child = Command::new(bin.join("horton"))
+            .arg("up")
+            .arg("--config")
+            .arg(config)
+            .arg("--log-dir")
+            .arg(dir.join("run"))
+            .args(extra)
+            .env("IOX2_LOG_LEVEL", "Error")
+            // The binaries are built already: the launcher must not call cargo.
+            .env_remove("CARGO")
+            .env_remove("CARGO_PKG_NAME")
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("cannot start horton up");
+        Up {
+            ns: ns.to_string(),
+            dir: dir.to_path_buf(),
+            config: config.to_path_buf(),
+            child: Some(child),
+        }
+    }
+
+    pub fn log_dir(&self) -> PathBuf {
+        self.dir.join("run")
+    }
+
+    pub fn pid(&self) -> u32 {
+        self.child.as_ref().unwrap().id()
+    }
+
+    /// Waits for the launcher to exit (within `timeout`) and returns its output.
+    pub fn wait(mut self, timeout: Duration) -> Output {
+        let mut child = self.child.take().unwrap();
+        let deadline = Instant::now() + timeout;
+        loop {
+            if child.try_wait().unwrap().is_some() {
+                return child.wait_with_output().unwrap();
+            }
+            if Instant::now() >= deadline {
+                let _ = child.kill();
+                let out = child.wait_with_output().unwrap();
+                panic!(
+                    "horton up did not exit within {timeout:?}\nstdout:\n{}\nstderr:\n{}",
+                    String::from_utf8_lossy(&out.stdout),
+                    String::from_utf8_lossy(&out.stderr)
+                );
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+
+    /// The ground truth the simulated robot recorded.
+    pub fn truth(&self) -> Vec<TruthRow> {
+        truth::read(&self.log_dir().join(truth::FILE_NAME))
+            .expect("the simulator writes sim_truth.csv")
+    }
+
+    /// The contents of one service's log.
+    pub fn service_log(&self, name: &str) -> String {
+        std::fs::read_to_string(self.log_dir().join(format!("{name}.log"))).unwrap_or_default()
+    }
+}
+
+impl Drop for Up {
+    fn drop(&mut self) {
+        if let Some(mut child) = self.child.take() {
+            unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
+            let _ = child.wait();
+        }
+    }
+}
+
+/// The hottest ground-truth temperature of each wire.
+pub fn max_temps(rows: &[TruthRow]) -> [f64; 10] {
+    let mut max = [f64::NEG_INFINITY; 10];
+    for r in rows {
+        for (m, t) in max.iter_mut().zip(r.temps_c) {
+            *m = m.max(t);
+        }
+    }
+    max
+}
+
+/// Text of a finished run, for assertion messages.
+pub fn describe(out: &Output) -> String {
+    format!(
+        "exit {:?}\nstdout:\n{}\nstderr:\n{}",
+        out.status,
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    )
+}
+
+/// A service's pid and restart count from the launcher's state file.
+pub fn service_status(ns: &str, service: &str) -> Option<(Option<u32>, u64, String)> {
+    let text = std::fs::read_to_string(format!("/tmp/horton-run/{ns}/services.json")).ok()?;
+    let v: serde_json::Value = serde_json::from_str(&text).ok()?;
+    let row = v["services"]
+        .as_array()?
+        .iter()
+        .find(|r| r["name"] == service)?
+        .clone();
+    Some((
+        row["pid"].as_u64().map(|p| p as u32),
+        row["restarts"].as_u64().unwrap_or(0),
+        row["state"].as_str().unwrap_or("").to_string(),
+    ))
+}
+
+/// The last ground-truth row written so far (the simulator flushes every ~50 ms).
+pub fn last_truth(log_dir: &Path) -> Option<TruthRow> {
+    truth::read_last_row(&log_dir.join(truth::FILE_NAME))
+        .ok()
+        .flatten()
+}
+
+/// CLOCK_MONOTONIC now, the clock of the ground truth's `mono_ns`.
+pub fn monotonic_ns() -> u64 {
+    horton_bus::monotonic_ns()
+}

@@ -85,6 +85,19 @@ impl Waiter {
 
     /// Sleeps until an attachment is ready or `timeout` passes.
     pub fn wait(&self, timeout: Duration) -> Result<Wake, BusError> {
+        // A WaitSet refuses to wait on nothing: a waiter used only as a
+        // signal-aware sleep (launcher, trajectory player) gets a tick.
+        let _tick = if self.waitset.is_empty() {
+            Some(
+                self.waitset
+                    .attach_interval(timeout.max(Duration::from_micros(100)))
+                    .map_err(|e| {
+                        BusError::new(format!("cannot attach an interval to the WaitSet: {e:?}"))
+                    })?,
+            )
+        } else {
+            None
+        };
         let result = self
             .waitset
             .wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, timeout)

@@ -13,8 +13,9 @@ pub enum LogError {
     )]
     TruncatedPreamble { len: usize },
     #[error(
-        "not a Horton log (the file starts with {found:02x?}, expected {:02x?})",
-        crate::FILE_MAGIC
+        "not a Horton log (it starts with \"{}\", not \"{}\")",
+        found.escape_ascii(),
+        crate::FILE_MAGIC.escape_ascii()
     )]
     NotAHortonLog { found: Vec<u8> },
     #[error(

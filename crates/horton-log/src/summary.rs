@@ -5,7 +5,7 @@ use crate::frame::Damage;
 use crate::gaps::{GapCounter, SeqStats};
 use crate::reader::{Entry, LogReader};
 use crate::record::{PerTopic, Record, Session};
-use crate::{FILE_MAGIC, LogError, PREAMBLE_LEN};
+use crate::{LogError, PREAMBLE_LEN};
 use std::io::Read;
 
 /// A session record and where it is.
@@ -140,7 +140,7 @@ pub enum AppendPlan {
     Resume {
         keep_bytes: u64,
         discarded_bytes: u64,
-        summary: Summary,
+        summary: Box<Summary>,
     },
 }
 
@@ -152,7 +152,7 @@ pub fn plan_append(existing: impl Read) -> Result<AppendPlan, LogError> {
         Ok(summary) => Ok(AppendPlan::Resume {
             keep_bytes: summary.end_of_last_record,
             discarded_bytes: summary.total_bytes - summary.end_of_last_record,
-            summary,
+            summary: Box::new(summary),
         }),
         Err(LogError::TruncatedPreamble { len }) => Ok(AppendPlan::Fresh {
             discarded_bytes: len as u64,
@@ -165,11 +165,10 @@ impl std::fmt::Display for Summary {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         writeln!(
             f,
-            "{} bytes, {} session{} (magic {:?})",
+            "{} bytes, {} session{}",
             self.total_bytes,
             self.sessions.len(),
             if self.sessions.len() == 1 { "" } else { "s" },
-            String::from_utf8_lossy(&FILE_MAGIC)
         )?;
         for (i, mark) in self.sessions.iter().enumerate() {
             let s = &mark.session;

@@ -318,3 +318,42 @@ fn gaps_and_restarts_are_counted_per_topic_from_a_log() {
             .contains("sensor: 8 records, 2 gaps (4 samples lost), 1 publisher restarts")
     );
 }
+
+#[test]
+fn a_record_with_a_good_checksum_but_an_unknown_topic_is_reported_and_skipped() {
+    let (bytes, offsets) = build_log(&mixed(1));
+    let at = offsets[2] as usize;
+    // A frame as a newer writer might make it: topic id 9.
+    let payload = [9u8, 0, 0, 0, 0, 0, 0, 0, 0, 42];
+    let len = (payload.len() as u32).to_le_bytes();
+    let crc = crc::Crc::<u32>::new(&crc::CRC_32_ISO_HDLC);
+    let mut d = crc.digest();
+    d.update(&len);
+    d.update(&payload);
+    let mut frame = b"HREC".to_vec();
+    frame.extend_from_slice(&len);
+    frame.extend_from_slice(&d.finalize().to_le_bytes());
+    frame.extend_from_slice(&payload);
+    let mut spliced = bytes[..at].to_vec();
+    spliced.extend_from_slice(&frame);
+    spliced.extend_from_slice(&bytes[at..]);
+
+    let got = entries(&spliced);
+    let bad: Vec<&Entry> = got
+        .iter()
+        .filter(|e| !matches!(e, Entry::Record { .. }))
+        .collect();
+    assert_eq!(bad.len(), 1, "{bad:?}");
+    assert!(
+        matches!(bad[0], Entry::Damaged { offset, len, damage: Damage::Undecodable(why) }
+            if *offset == at as u64 && *len == frame.len() as u64 && why.contains("unknown topic id 9")),
+        "{:?}",
+        bad[0]
+    );
+    assert_eq!(got.len(), 1 + 5 + 1);
+    // It is a whole record: an appender keeps it.
+    assert_eq!(
+        summarize(&spliced[..]).unwrap().end_of_last_record,
+        spliced.len() as u64
+    );
+}

@@ -1,1 +1,217 @@
-fn main() {}
+//! horton-logger: records every sample of the five topics, with its receive
+//! time, to `<log-dir>/horton.hlog` (format: the `horton-log` crate).
+//!
+//! It never slows the loop: the topics use safe overflow, so a logger that
+//! falls behind loses its oldest queued samples and publishers never wait.
+//! It counts the sequence gaps that causes and says so. Records of one wake
+//! are written topic by topic, so the file is in receive order per topic,
+//! not across topics (sort by `recv_ns` for that).
+
+mod logfile;
+mod loss;
+
+use clap::Parser;
+use horton_bus::{Bus, BusSubscriber, TopicSample, Waiter, Wake, monotonic_ns};
+use horton_log::{GapCounter, LogError, Sample, Session, TOPICS};
+use horton_msgs::{DriverStats, PoseCommand, SafeCommand, SensorSample, Setpoint};
+use logfile::{LOG_FILE_NAME, Log};
+use loss::LossReport;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Duration;
+
+/// Buffered records reach the file at least this often.
+const FLUSH_INTERVAL_NS: u64 = 100_000_000;
+/// Longest sleep with nothing buffered (a termination signal wakes it at once).
+const IDLE_WAIT: Duration = Duration::from_millis(500);
+/// The environment variable through which the launcher passes the log directory.
+const LOG_DIR_ENV: &str = "HORTON_LOG_DIR";
+
+#[derive(Parser)]
+#[command(
+    name = "horton-logger",
+    about = "Records every topic of the stack to a log file"
+)]
+struct Args {
+    /// Directory of the log file [default: $HORTON_LOG_DIR, else "."]
+    #[arg(long)]
+    log_dir: Option<PathBuf>,
+    /// Config file [default: $HORTON_CONFIG, else config/horton.toml]
+    #[arg(long)]
+    config: Option<PathBuf>,
+}
+
+fn main() -> ExitCode {
+    match run(Args::parse()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(message) => {
+            eprintln!("horton-logger: {message}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// The subscribers, one per topic.
+struct Inputs {
+    sensor: BusSubscriber<SensorSample>,
+    setpoint: BusSubscriber<Setpoint>,
+    pose_cmd: BusSubscriber<PoseCommand>,
+    safe_cmd: BusSubscriber<SafeCommand>,
+    driver_stats: BusSubscriber<DriverStats>,
+}
+
+/// Writes samples and counts them; keeps the first write error.
+struct Recorder {
+    log: Log,
+    gaps: GapCounter,
+    error: Option<LogError>,
+    unflushed: bool,
+}
+
+impl Recorder {
+    fn record(&mut self, sample: Sample) {
+        let recv_ns = monotonic_ns();
+        self.gaps.observe(sample.topic(), sample.seq());
+        if self.error.is_none() {
+            self.error = self.log.write_sample(recv_ns, sample).err();
+            self.unflushed = true;
+        }
+    }
+
+    /// Drains one subscriber; a receive error is reported (once a second at
+    /// most, by the caller) and does not stop the logger.
+    fn drain<T: TopicSample + Into<Sample>>(&mut self, sub: &BusSubscriber<T>) -> Option<String> {
+        sub.drain(|s| self.record(s.into()))
+            .err()
+            .map(|e| e.to_string())
+    }
+}
+
+fn run(args: Args) -> Result<(), String> {
+    let config_path = horton_config::resolve_path(args.config.as_deref());
+    let config = horton_config::load(&config_path).map_err(|e| e.to_string())?;
+    let ns = horton_config::resolve_namespace(&config);
+    let log_dir = args
+        .log_dir
+        .or_else(|| {
+            std::env::var_os(LOG_DIR_ENV)
+                .filter(|d| !d.is_empty())
+                .map(PathBuf::from)
+        })
+        .unwrap_or_else(|| PathBuf::from("."));
+    std::fs::create_dir_all(&log_dir)
+        .map_err(|e| format!("cannot create {}: {e}", log_dir.display()))?;
+
+    // Subscribe before the file exists: once its session record is there,
+    // every later sample is recorded (the process tests rely on it).
+    let bus_err = |e: horton_bus::BusError| e.to_string();
+    let bus = Bus::join("horton-logger", &ns).map_err(bus_err)?;
+    let buffer = config.logger.buffer_samples;
+    let inputs = Inputs {
+        sensor: bus.subscriber(buffer).map_err(bus_err)?,
+        setpoint: bus.subscriber(buffer).map_err(bus_err)?,
+        pose_cmd: bus.subscriber(buffer).map_err(bus_err)?,
+        safe_cmd: bus.subscriber(buffer).map_err(bus_err)?,
+        driver_stats: bus.subscriber(buffer).map_err(bus_err)?,
+    };
+    let waiter = Waiter::new().map_err(bus_err)?;
+    let _attached = [
+        waiter.attach(&inputs.sensor).map_err(bus_err)?,
+        waiter.attach(&inputs.setpoint).map_err(bus_err)?,
+        waiter.attach(&inputs.pose_cmd).map_err(bus_err)?,
+        waiter.attach(&inputs.safe_cmd).map_err(bus_err)?,
+        waiter.attach(&inputs.driver_stats).map_err(bus_err)?,
+    ];
+
+    let start_ns = monotonic_ns();
+    let session = Session {
+        start_mono_ns: start_ns,
+        start_unix_ns: std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_nanos() as u64),
+        pid: std::process::id(),
+        namespace: ns.clone(),
+        writer: format!("horton-logger {}", env!("CARGO_PKG_VERSION")),
+        config_toml: config.to_toml(),
+    };
+    let path = log_dir.join(LOG_FILE_NAME);
+    let opened = logfile::open(&path, &session)?;
+    let mut rec = Recorder {
+        log: opened.log,
+        gaps: GapCounter::new(),
+        error: None,
+        unflushed: false,
+    };
+    rec.log
+        .flush()
+        .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+    println!(
+        "horton-logger: namespace {ns}, buffer {buffer} samples per topic, recording to {} ({})",
+        path.display(),
+        opened.how
+    );
+
+    let mut last_flush_ns = start_ns;
+    let mut loss = LossReport::default();
+    let mut receive_errors: u64 = 0;
+    let mut last_error_report_ns: Option<u64> = None;
+    loop {
+        let timeout = if rec.unflushed {
+            let due = last_flush_ns + FLUSH_INTERVAL_NS;
+            Duration::from_nanos(due.saturating_sub(monotonic_ns()).max(1_000_000))
+        } else {
+            IDLE_WAIT
+        };
+        if waiter.wait(timeout).map_err(bus_err)? == Wake::Stop {
+            break;
+        }
+        let errors = [
+            rec.drain(&inputs.sensor),
+            rec.drain(&inputs.setpoint),
+            rec.drain(&inputs.pose_cmd),
+            rec.drain(&inputs.safe_cmd),
+            rec.drain(&inputs.driver_stats),
+        ];
+        if let Some(e) = rec.error.take() {
+            return Err(format!("cannot write {}: {e}", path.display()));
+        }
+        let now = monotonic_ns();
+        if rec.unflushed && now.saturating_sub(last_flush_ns) >= FLUSH_INTERVAL_NS {
+            rec.log
+                .flush()
+                .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+            rec.unflushed = false;
+            last_flush_ns = now;
+        }
+        if let Some(line) = loss.check(now, &rec.gaps.lost()) {
+            eprintln!("{line}");
+        }
+        for e in errors.iter().flatten() {
+            receive_errors += 1;
+            if last_error_report_ns.is_none_or(|t| now.saturating_sub(t) >= 1_000_000_000) {
+                eprintln!("horton-logger: {e} ({receive_errors} receive errors so far)");
+                last_error_report_ns = Some(now);
+            }
+        }
+    }
+
+    rec.log
+        .flush()
+        .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+    let _ = rec.log.get_ref().get_ref().sync_data();
+    let counts: Vec<String> = TOPICS
+        .iter()
+        .map(|&t| {
+            let s = rec.gaps.stats(t);
+            format!("{} {} ({} lost)", t.suffix(), s.samples, s.lost)
+        })
+        .collect();
+    println!(
+        "horton-logger: stopped after {:.1} s; recorded {}; {} bytes written to {}",
+        (monotonic_ns() - start_ns) as f64 / 1e9,
+        counts.join(", "),
+        rec.log.bytes_written(),
+        path.display()
+    );
+    Ok(())
+}

@@ -1,1 +1,324 @@
-fn main() {}
+//! `horton-sim`: the simulated Horton robot, runnable on its own as a real
+//! robot would be. It owns a pseudo-terminal (the driver opens
+//! `<log-dir>/robot.pty`), speaks the serial protocol as the firmware does,
+//! integrates the true plant in real time at `sim.step_s` and appends the
+//! ground truth to `<log-dir>/sim_truth.csv`. It never joins the bus.
+
+mod shell;
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use clap::Parser;
+use horton_config::Config;
+use horton_protocol::PROTOCOL_VERSION;
+use horton_sim::link::{LinkChange, LinkMonitor};
+use horton_sim::report::{LinkStats, Reporter};
+use horton_sim::truth::{self, AppendStart};
+use horton_sim::{Outbox, Robot, RobotSettings, faults, params};
+
+use shell::clock::{monotonic_ns, run_start_ns};
+use shell::pty::{Pty, Read, Wait};
+use shell::signals;
+use shell::truth_file::TruthFile;
+
+/// The symlink to the slave, in the log directory.
+const PTY_LINK: &str = "robot.pty";
+/// After a hang-up on the master, sleep this long before watching it again.
+const HANGUP_BACKOFF_NS: u64 = 5_000_000;
+/// The loop wakes at least this often to hand rows to the writer and watch
+/// the link (the robot's own wake-ups, one per sensor frame, come sooner).
+const HOUSEKEEPING_EVERY_NS: u64 = 50_000_000;
+/// The link-health line is printed at most this often.
+const REPORT_EVERY_NS: u64 = 5_000_000_000;
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "horton-sim",
+    about = "The simulated Horton robot: a pseudo-terminal at <log-dir>/robot.pty speaking \
+             the serial protocol, and the ground truth in <log-dir>/sim_truth.csv"
+)]
+struct Cli {
+    /// Where robot.pty and sim_truth.csv go [default: $HORTON_LOG_DIR, else .]
+    #[arg(long, value_name = "DIR")]
+    log_dir: Option<PathBuf>,
+    /// The config file [default: $HORTON_CONFIG, else config/horton.toml]
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Stop cleanly after this many seconds
+    #[arg(long, value_name = "SECS")]
+    duration: Option<f64>,
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match run(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err((code, why)) => {
+            eprintln!("horton-sim: {why}");
+            ExitCode::from(code)
+        }
+    }
+}
+
+type Failure = (u8, String);
+
+fn fail(e: impl std::fmt::Display) -> Failure {
+    (1, e.to_string())
+}
+
+fn run(cli: Cli) -> Result<(), Failure> {
+    let boot_ns = monotonic_ns();
+    let config_path = horton_config::resolve_path(cli.config.as_deref());
+    let config = horton_config::load(&config_path).map_err(|e| (2, e.to_string()))?;
+    let duration_ns = match cli.duration {
+        Some(s) if s.is_finite() && s > 0.0 => Some((s * 1e9) as u64),
+        Some(s) => {
+            return Err(fail(format!(
+                "--duration {s}: must be a positive number of seconds"
+            )));
+        }
+        None => None,
+    };
+    let log_dir = cli
+        .log_dir
+        .or_else(|| {
+            std::env::var_os("HORTON_LOG_DIR")
+                .filter(|d| !d.is_empty())
+                .map(PathBuf::from)
+        })
+        .unwrap_or_else(|| PathBuf::from("."));
+    std::fs::create_dir_all(&log_dir).map_err(|e| {
+        fail(format!(
+            "cannot create the log directory {}: {e}",
+            log_dir.display()
+        ))
+    })?;
+
+    let run_start = run_start_ns(boot_ns);
+    let settings = RobotSettings::from_config(&config, run_start, boot_ns).map_err(fail)?;
+    let plant_params = params::plant_params(&config);
+    signals::install().map_err(|e| fail(format!("cannot install signal handlers: {e}")))?;
+
+    let truth_path = log_dir.join(truth::FILE_NAME);
+    let (truth_file, last_row) = TruthFile::open(&truth_path, boot_ns)
+        .map_err(|e| fail(format!("cannot open {}: {e}", truth_path.display())))?;
+    let pty = Pty::open(&log_dir.join(PTY_LINK)).map_err(|e| {
+        fail(format!(
+            "cannot create the pseudo-terminal and {PTY_LINK}: {e}"
+        ))
+    })?;
+
+    let start_ns = monotonic_ns();
+    let mut robot =
+        Robot::new(plant_params.clone(), settings.clone(), start_ns, last_row).map_err(fail)?;
+    announce(
+        &config,
+        &config_path,
+        &settings,
+        &plant_params,
+        &pty,
+        &log_dir,
+        &truth_file,
+        &robot,
+    );
+
+    let mut out = Outbox::default();
+    robot.boot(&mut out);
+    let mut sim = Shell {
+        pty,
+        truth: Some(truth_file),
+        tx_dropped_bytes: 0,
+        need_delimiter: false,
+        link: LinkMonitor::default(),
+        reporter: Reporter::new(REPORT_EVERY_NS),
+    };
+    sim.emit(&mut out);
+
+    let mut buf = [0u8; 4096];
+    let mut watch_from_ns = 0;
+    let stop_reason = loop {
+        if let Some(sig) = signals::stop_requested() {
+            break sig.to_string();
+        }
+        let now = monotonic_ns();
+        if duration_ns.is_some_and(|d| now >= start_ns + d) {
+            break "the end of --duration".to_string();
+        }
+        robot.advance_to(now, &mut out);
+        sim.emit(&mut out);
+        sim.housekeeping(now, &robot);
+
+        let deadline = robot.next_wake_ns().min(now + HOUSEKEEPING_EVERY_NS);
+        let timeout = deadline.saturating_sub(monotonic_ns());
+        let watch = monotonic_ns() >= watch_from_ns;
+        match sim.pty.wait(timeout, watch) {
+            Wait::Timeout => {}
+            Wait::HangUp => watch_from_ns = monotonic_ns() + HANGUP_BACKOFF_NS,
+            Wait::Readable => loop {
+                match sim.pty.read(&mut buf) {
+                    Read::Bytes(n) => {
+                        robot.receive(monotonic_ns(), &buf[..n], &mut out);
+                        sim.emit(&mut out);
+                    }
+                    Read::Empty => break,
+                    Read::HangUp => {
+                        watch_from_ns = monotonic_ns() + HANGUP_BACKOFF_NS;
+                        break;
+                    }
+                }
+            },
+        }
+    };
+
+    // Rows up to now, then everything to disk, the symlink gone.
+    let end_ns = monotonic_ns();
+    robot.advance_to(end_ns, &mut out);
+    sim.emit(&mut out);
+    if let Some(t) = sim.truth.as_mut()
+        && let Err(e) = t.finish()
+    {
+        eprintln!("horton-sim: writing {}: {e}", truth_path.display());
+    }
+    sim.pty.remove_link();
+    let c = robot.counters();
+    println!(
+        "horton-sim: stopped on {stop_reason} after {:.1} s: {} truth rows, {} sensor frames \
+         ({} skipped), {} hellos, {} commands applied, {} hold expiries",
+        (end_ns - start_ns) as f64 * 1e-9,
+        sim.truth.as_ref().map_or(0, |t| t.rows()),
+        c.sensor_frames,
+        c.sensor_frames_skipped,
+        c.hellos_sent,
+        c.commands_applied,
+        c.hold_expiries
+    );
+    println!("horton-sim: {}", sim.stats(&robot).line());
+    Ok(())
+}
+
+/// The shell's own state around the robot.
+struct Shell {
+    pty: Pty,
+    /// `None` after a write error: the robot goes on without ground truth.
+    truth: Option<TruthFile>,
+    tx_dropped_bytes: u64,
+    /// A write was cut short: the next one starts with a delimiter, so that
+    /// the torn frame does not swallow the next one.
+    need_delimiter: bool,
+    link: LinkMonitor,
+    reporter: Reporter,
+}
+
+impl Shell {
+    /// Sends the robot's bytes and writes its rows.
+    fn emit(&mut self, out: &mut Outbox) {
+        if !out.tx.is_empty() {
+            if self.need_delimiter {
+                out.tx.insert(0, horton_protocol::DELIMITER);
+            }
+            let sent = self.pty.write(&out.tx);
+            self.need_delimiter = sent < out.tx.len();
+            self.tx_dropped_bytes += (out.tx.len() - sent) as u64;
+        }
+        if let Some(t) = self.truth.as_mut() {
+            t.write_rows(&out.rows);
+        }
+        out.clear();
+    }
+
+    fn housekeeping(&mut self, now: u64, robot: &Robot) {
+        if let Some(t) = self.truth.as_mut()
+            && let Err(e) = t.flush_if_due(now)
+        {
+            eprintln!(
+                "horton-sim: writing {} failed: {e}; the ground truth stops here",
+                t.path().display()
+            );
+            self.truth = None;
+        }
+        match self.link.update(now, robot.decoder_stats().frames_ok) {
+            Some(LinkChange::Connected) => println!("horton-sim: driver connected"),
+            Some(LinkChange::Lost) => println!(
+                "horton-sim: link lost (no valid frame for {} ms); holding every output at zero",
+                horton_sim::link::LINK_TIMEOUT_NS / 1_000_000
+            ),
+            None => {}
+        }
+        if let Some(line) = self.reporter.poll(now, &self.stats(robot)) {
+            println!("horton-sim: {line}");
+        }
+    }
+
+    fn stats(&self, robot: &Robot) -> LinkStats {
+        let (tx_faults, rx_faults) = robot.line_fault_counts();
+        LinkStats {
+            rx: robot.decoder_stats(),
+            tx_dropped_bytes: self.tx_dropped_bytes,
+            tx_faults,
+            rx_faults,
+            commands_delayed: robot.delayed_commands(),
+            hold_expiries: robot.counters().hold_expiries,
+        }
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn announce(
+    config: &Config,
+    config_path: &Path,
+    s: &RobotSettings,
+    plant: &horton_plant::PlantParams,
+    pty: &Pty,
+    log_dir: &Path,
+    truth_file: &TruthFile,
+    robot: &Robot,
+) {
+    println!(
+        "horton-sim: robot on {} ({}); config {}; period {} ms, hold {} ms, plant step {} us",
+        pty.slave_path().display(),
+        log_dir.join(PTY_LINK).display(),
+        config_path.display(),
+        s.hello.period_ms,
+        s.hello.hold_ms,
+        s.step_ns / 1000
+    );
+    let how = match truth_file.start() {
+        AppendStart::Header => "new",
+        AppendStart::Continue => "continued",
+        AppendStart::NewLine => "continued after a torn row",
+    };
+    println!(
+        "horton-sim: ground truth {} ({how})",
+        truth_file.path().display()
+    );
+    if let Some(gap) = robot.resumed_gap_ns() {
+        println!(
+            "horton-sim: resumed the plant from the last truth row, {:.3} s ago (cooled at zero duty over the gap)",
+            gap as f64 * 1e-9
+        );
+    }
+    if config.robot.protocol_version != PROTOCOL_VERSION {
+        println!(
+            "horton-sim: warning: the config expects protocol version {}; this robot speaks {PROTOCOL_VERSION}",
+            config.robot.protocol_version
+        );
+    }
+    if let Some(m) = params::describe_mismatch(plant) {
+        println!("horton-sim: {m}");
+    }
+    if s.noise.temp_std_c > 0.0 || s.noise.tip_angle_std_deg > 0.0 {
+        println!(
+            "horton-sim: sensor noise: thermocouples {} C, tip angles {} deg (sd), seed {}",
+            s.noise.temp_std_c, s.noise.tip_angle_std_deg, s.noise.seed
+        );
+    }
+    let injected = faults::describe(config);
+    if injected.is_empty() {
+        println!("horton-sim: no faults injected");
+    } else {
+        for line in injected {
+            println!("horton-sim: injecting: {line}");
+        }
+    }
+}

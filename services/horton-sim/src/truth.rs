@@ -245,7 +245,10 @@ mod tests {
         let last = last.trim_end_matches('\n');
         for cut in 1..last.len() {
             let fragment = &last[..cut];
-            assert!(parse_row(fragment).is_none(), "fragment {fragment:?} parsed");
+            assert!(
+                parse_row(fragment).is_none(),
+                "fragment {fragment:?} parsed"
+            );
         }
         assert!(parse_row(last).is_some());
     }

@@ -23,11 +23,13 @@ pub fn bin_dir() -> PathBuf {
         .unwrap_or_else(|| PathBuf::from("."))
 }
 
-/// Builds the sibling binaries when this process was started by `cargo run`
-/// (cargo sets `CARGO` for it); otherwise checks they exist.
+/// Builds the sibling binaries when this process was started by
+/// `cargo run -p horton` (cargo sets `CARGO` and `CARGO_PKG_NAME` for it);
+/// otherwise checks they exist.
 pub fn ensure_built() -> Result<(), String> {
     let dir = bin_dir();
-    if let Some(cargo) = std::env::var_os("CARGO") {
+    let via_cargo_run = std::env::var("CARGO_PKG_NAME").is_ok_and(|n| n == "horton");
+    if let Some(cargo) = std::env::var_os("CARGO").filter(|_| via_cargo_run) {
         let release = dir.file_name().is_some_and(|n| n == "release");
         let mut cmd = Command::new(cargo);
         cmd.args(["build", "--workspace", "--bins", "--quiet"]);

@@ -1,6 +1,7 @@
 //! `horton`: the launcher and the tools of the Horton control stack.
 
 mod build_siblings;
+mod ops;
 mod up;
 mod verify;
 
@@ -48,6 +49,43 @@ enum Command {
         #[arg(long, value_name = "PATH")]
         port: Option<String>,
     },
+    /// Show the services of the running stack: pid, state, restarts, uptime, last exit.
+    Ps {
+        /// Namespace [default: $HORTON_NS, else the config's]
+        #[arg(long)]
+        ns: Option<String>,
+        #[arg(long)]
+        config: Option<PathBuf>,
+    },
+    /// Send a signal to one service of the running stack (fault injection by hand).
+    Kill {
+        /// sim, driver, supervisor, logger, trajectory or controller
+        service: String,
+        /// KILL, STOP, CONT, TERM, INT, ... or a number
+        #[arg(long, default_value = "KILL")]
+        signal: String,
+        #[arg(long)]
+        ns: Option<String>,
+        #[arg(long)]
+        config: Option<PathBuf>,
+    },
+    /// Work with a run's recording (`horton.hlog` in its log directory).
+    Log {
+        #[command(subcommand)]
+        command: LogCommand,
+    },
+}
+
+#[derive(Subcommand)]
+enum LogCommand {
+    /// Write one CSV per topic (header row, one column per array element).
+    Export {
+        /// Directory for sensor.csv, setpoint.csv, pose_cmd.csv, safe_cmd.csv, driver_stats.csv.
+        #[arg(long = "csv", value_name = "OUT_DIR")]
+        out_dir: PathBuf,
+        /// The log file, e.g. runs/<time>/horton.hlog.
+        logfile: PathBuf,
+    },
 }
 
 fn main() -> ExitCode {
@@ -75,8 +113,59 @@ fn main() -> ExitCode {
                 port,
             })
         }
+        Command::Ps { ns, config } => {
+            report(ops::namespace(ns, config.as_deref()).and_then(|ns| ops::ps(&ns)))
+        }
+        Command::Kill {
+            service,
+            signal,
+            ns,
+            config,
+        } => report(
+            ops::namespace(ns, config.as_deref()).and_then(|ns| ops::kill(&ns, &service, &signal)),
+        ),
+        Command::Log {
+            command: LogCommand::Export { out_dir, logfile },
+        } => run_log_export(out_dir, logfile),
     };
     ExitCode::from(code as u8)
+}
+
+fn report(result: Result<(), String>) -> i32 {
+    match result {
+        Ok(()) => 0,
+        Err(e) => {
+            eprintln!("horton: {e}");
+            1
+        }
+    }
+}
+
+fn run_log_export(out_dir: PathBuf, logfile: PathBuf) -> i32 {
+    let file = match std::fs::File::open(&logfile) {
+        Ok(f) => std::io::BufReader::new(f),
+        Err(e) => {
+            eprintln!("horton log export: cannot open {}: {e}", logfile.display());
+            return 2;
+        }
+    };
+    match horton_log::export_csv(file, &out_dir) {
+        Ok(summary) => {
+            for (topic, rows) in summary.rows.iter() {
+                println!(
+                    "{}: {rows} rows -> {}",
+                    topic.suffix(),
+                    out_dir.join(format!("{}.csv", topic.suffix())).display()
+                );
+            }
+            println!("{}", summary.log);
+            0
+        }
+        Err(e) => {
+            eprintln!("horton log export: {}: {e}", logfile.display());
+            1
+        }
+    }
 }
 
 fn run_verify(config: Option<PathBuf>) -> i32 {

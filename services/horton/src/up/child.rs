@@ -249,14 +249,6 @@ impl Supervised {
         }))
     }
 
-    /// Sends `sig` to the process (not its group: a service's own helpers are its business).
-    pub fn signal(&self, sig: i32) -> bool {
-        match self.pid() {
-            Some(pid) => unsafe { libc::kill(pid as libc::pid_t, sig) == 0 },
-            None => false,
-        }
-    }
-
     /// Asks the process to stop and waits up to `grace` before SIGKILL.
     /// A stopped (SIGSTOP) process is continued so it can see the SIGTERM.
     pub fn stop(&mut self, grace: Duration) {

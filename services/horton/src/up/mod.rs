@@ -2,6 +2,7 @@
 //! them, print a status line a second, and stop in the safe order.
 
 pub mod child;
+pub mod state_file;
 pub mod status;
 
 use crate::build_siblings::{bin_dir, ensure_built};
@@ -279,6 +280,7 @@ pub fn run(args: UpArgs) -> i32 {
     let mut status = Status::default();
     let mut next_line = start + Duration::from_secs(1);
     let mut exit_code = EXIT_OK;
+    let mut next_state_write = start;
     let tick = Duration::from_millis(20);
     loop {
         let now = Instant::now();
@@ -323,6 +325,10 @@ pub fn run(args: UpArgs) -> i32 {
             exit_code = EXIT_SERVICE_FAILED;
             break;
         }
+        if now >= next_state_write {
+            write_state(&services, &namespace, &log_dir, now);
+            next_state_write = now + Duration::from_millis(250);
+        }
         if now >= next_line {
             let up: Vec<&str> = services
                 .iter()
@@ -348,11 +354,37 @@ pub fn run(args: UpArgs) -> i32 {
         exit_code = EXIT_SERVICE_FAILED;
     }
     shutdown(&mut services);
+    state_file::remove(&namespace);
     let _ = sensor_sub.drain(|s: SensorSample| status.on_sensor(&s));
     let _ = safe_sub.drain(|c: SafeCommand| status.on_safe_cmd(&c));
     print_summary(&status, &services, start.elapsed());
     drop(topics);
     exit_code
+}
+
+fn write_state(services: &[Supervised], namespace: &str, log_dir: &Path, now: Instant) {
+    let state = state_file::LauncherState {
+        launcher_pid: std::process::id(),
+        namespace: namespace.to_string(),
+        log_dir: log_dir.display().to_string(),
+        services: services
+            .iter()
+            .map(|s| state_file::ServiceRow {
+                name: s.spec.name.to_string(),
+                pid: s.pid(),
+                state: s.state.as_str().to_string(),
+                restarts: s.restarts,
+                uptime_s: s.uptime(now).as_secs_f64(),
+                last_exit: s.last_exit.clone(),
+            })
+            .collect(),
+    };
+    if let Err(e) = state_file::write(&state) {
+        eprintln!(
+            "horton: cannot write {}: {e}",
+            state_file::path(namespace).display()
+        );
+    }
 }
 
 fn shutdown(services: &mut [Supervised]) {

@@ -1,0 +1,23 @@
+//! The simulated Horton robot: the far end of the serial link.
+//!
+//! The binary (`src/main.rs`) is a thin shell: a pseudo-terminal, the clock,
+//! the ground-truth file. Everything it decides is here, pure and tested:
+//!
+//! - [`robot`]: the firmware's behaviour around the true plant (frames,
+//!   hold, timing of events), driven by the time the shell passes in;
+//! - [`params`]: the config's true plant and the simulator's settings;
+//! - [`hold`]: the command hold (zero every output after `hold_ms`);
+//! - [`faults`]: line corruption, command delays, thermocouple faults;
+//! - [`truth`]: the ground-truth CSV's format, and its reader for tests;
+//! - [`link`], [`report`]: what the shell prints about the link.
+
+pub mod faults;
+pub mod hold;
+pub mod link;
+pub mod params;
+pub mod report;
+pub mod robot;
+pub mod truth;
+
+pub use params::{RobotSettings, plant_params};
+pub use robot::{Outbox, Robot, RobotCounters};

@@ -1,0 +1,144 @@
+//! The robot's end of the serial link: a pseudo-terminal pair.
+//!
+//! The simulator holds the master and also keeps the slave open (DESIGN.md
+//! section 7: with no slave open, poll on the master reports a hang-up at
+//! once and reads fail, so the loop would have to back off instead of using
+//! poll as its timer). The driver opens the slave through the stable symlink
+//! `<log-dir>/robot.pty` (with `exclusive(false)`), as it would a real port.
+
+use std::io;
+use std::os::fd::{AsRawFd, RawFd};
+use std::path::{Path, PathBuf};
+
+use serialport::{SerialPort, TTYPort};
+
+pub struct Pty {
+    master: TTYPort,
+    // Held only so that the master never sees a hang-up; never read.
+    _slave: TTYPort,
+    slave_path: PathBuf,
+    link: PathBuf,
+}
+
+/// What a wait on the master saw.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Wait {
+    Readable,
+    /// The master reports a hang-up or an error: back off before watching again.
+    HangUp,
+    /// The deadline passed, or a signal came.
+    Timeout,
+}
+
+/// What a read from the master gave.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Read {
+    Bytes(usize),
+    Empty,
+    HangUp,
+}
+
+impl Pty {
+    /// A new pair, the master non-blocking, and `link` pointing at the slave
+    /// (replaced atomically: a driver never sees it missing or half-made).
+    pub fn open(link: &Path) -> io::Result<Self> {
+        let (master, slave) = TTYPort::pair().map_err(io::Error::other)?;
+        let slave_path = PathBuf::from(
+            slave
+                .name()
+                .ok_or_else(|| io::Error::other("the pseudo-terminal's slave has no name"))?,
+        );
+        set_nonblocking(master.as_raw_fd())?;
+        let tmp = link.with_file_name(format!(".robot.pty.{}.tmp", std::process::id()));
+        let _ = std::fs::remove_file(&tmp);
+        std::os::unix::fs::symlink(&slave_path, &tmp)?;
+        std::fs::rename(&tmp, link)?;
+        Ok(Self {
+            master,
+            _slave: slave,
+            slave_path,
+            link: link.to_path_buf(),
+        })
+    }
+
+    pub fn slave_path(&self) -> &Path {
+        &self.slave_path
+    }
+
+    /// Waits until the master is readable or `timeout_ns` passed; with
+    /// `watch` false it only sleeps (the backoff after a hang-up).
+    pub fn wait(&self, timeout_ns: u64, watch: bool) -> Wait {
+        let mut pfd = libc::pollfd {
+            // A negative fd is ignored by poll: a plain sleep.
+            fd: if watch { self.master.as_raw_fd() } else { -1 },
+            events: libc::POLLIN,
+            revents: 0,
+        };
+        let ts = libc::timespec {
+            tv_sec: (timeout_ns / 1_000_000_000) as libc::time_t,
+            tv_nsec: (timeout_ns % 1_000_000_000) as libc::c_long,
+        };
+        // SAFETY: one pollfd and a timespec that we own; no signal mask.
+        let n = unsafe { libc::ppoll(&mut pfd, 1, &ts, std::ptr::null()) };
+        if n <= 0 || !watch {
+            return Wait::Timeout;
+        }
+        if pfd.revents & libc::POLLIN != 0 {
+            Wait::Readable
+        } else {
+            Wait::HangUp
+        }
+    }
+
+    /// Reads what is pending, without blocking.
+    pub fn read(&self, buf: &mut [u8]) -> Read {
+        // SAFETY: reads into a buffer we own, at most its length.
+        let n = unsafe { libc::read(self.master.as_raw_fd(), buf.as_mut_ptr().cast(), buf.len()) };
+        if n > 0 {
+            return Read::Bytes(n as usize);
+        }
+        match io::Error::last_os_error().kind() {
+            _ if n == 0 => Read::HangUp,
+            io::ErrorKind::WouldBlock | io::ErrorKind::Interrupted => Read::Empty,
+            _ => Read::HangUp,
+        }
+    }
+
+    /// Writes as much of `bytes` as the pseudo-terminal takes now; returns
+    /// how many. A full buffer (nobody reading the slave) takes none: the
+    /// rest is lost, as on a UART with nobody listening.
+    pub fn write(&self, bytes: &[u8]) -> usize {
+        let mut done = 0;
+        while done < bytes.len() {
+            let rest = &bytes[done..];
+            // SAFETY: writes from a slice we own, at most its length.
+            let n =
+                unsafe { libc::write(self.master.as_raw_fd(), rest.as_ptr().cast(), rest.len()) };
+            if n > 0 {
+                done += n as usize;
+            } else if n < 0 && io::Error::last_os_error().kind() == io::ErrorKind::Interrupted {
+                continue;
+            } else {
+                break;
+            }
+        }
+        done
+    }
+
+    /// Removes the symlink if it still points at our slave (a newer
+    /// simulator may have taken it over).
+    pub fn remove_link(&self) {
+        if std::fs::read_link(&self.link).is_ok_and(|t| t == self.slave_path) {
+            let _ = std::fs::remove_file(&self.link);
+        }
+    }
+}
+
+fn set_nonblocking(fd: RawFd) -> io::Result<()> {
+    // SAFETY: fcntl on a descriptor we own.
+    let flags = unsafe { libc::fcntl(fd, libc::F_GETFL) };
+    if flags < 0 || unsafe { libc::fcntl(fd, libc::F_SETFL, flags | libc::O_NONBLOCK) } < 0 {
+        return Err(io::Error::last_os_error());
+    }
+    Ok(())
+}

@@ -1,0 +1,458 @@
+//! The robot's behaviour with time passed in: frames, the hold, command
+//! timing, faults, catch-up and resume. No clock, no pty.
+
+use std::path::Path;
+
+use horton_config::{Config, SensorFaultKind};
+use horton_msgs::{LIMB_COUNT, SMA_COUNT};
+use horton_plant::Plant;
+use horton_protocol::{
+    CommandFrame, Decoder, FIXED_INVALID, HostFrame, RobotFrame, SensorFrame, WireFrame,
+};
+use horton_sim::faults::SensorFault;
+use horton_sim::truth::TruthRow;
+use horton_sim::{Outbox, Robot, RobotSettings, plant_params};
+
+const MS: u64 = 1_000_000;
+/// The robot starts 1 s into the run, its clock (boot) 0.5 s before that.
+const RUN_START: u64 = 100_000 * MS;
+const BOOT: u64 = 100_500 * MS;
+const START: u64 = 101_000 * MS;
+
+fn config() -> Config {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/horton.toml");
+    horton_config::load(&path).expect("the default config loads")
+}
+
+fn settings() -> RobotSettings {
+    RobotSettings::from_config(&config(), RUN_START, BOOT).unwrap()
+}
+
+fn robot_with(s: RobotSettings) -> Robot {
+    Robot::new(plant_params(&config()), s, START, None).unwrap()
+}
+
+fn robot() -> Robot {
+    robot_with(settings())
+}
+
+/// Each wire's unpowered equilibrium in the config (about, not exactly, 25 C).
+fn ambient_c(wire: usize) -> f64 {
+    plant_params(&config()).wires[wire]
+        .true_thermal()
+        .ambient_c()
+}
+
+/// As the shell drives it: one wake-up per sensor frame.
+fn advance_in_periods(r: &mut Robot, until_ns: u64, out: &mut Outbox) {
+    while r.next_wake_ns() <= until_ns {
+        r.advance_to(r.next_wake_ns(), out);
+    }
+    r.advance_to(until_ns, out);
+}
+
+fn frames(tx: &[u8]) -> Vec<RobotFrame> {
+    let mut d = Decoder::<RobotFrame>::new();
+    let mut got = Vec::new();
+    d.feed(tx, |f| got.push(f));
+    got
+}
+
+fn sensors(tx: &[u8]) -> Vec<SensorFrame> {
+    frames(tx)
+        .into_iter()
+        .filter_map(|f| match f {
+            RobotFrame::Sensor(s) => Some(s),
+            RobotFrame::Hello(_) => None,
+        })
+        .collect()
+}
+
+fn command(duty: [f32; SMA_COUNT]) -> Vec<u8> {
+    HostFrame::Command(CommandFrame::from_duty(1, &duty)).to_wire()
+}
+
+fn wire0(u: f32) -> [f32; SMA_COUNT] {
+    let mut d = [0.0; SMA_COUNT];
+    d[0] = u;
+    d
+}
+
+#[test]
+fn boot_sends_a_delimiter_then_the_hello() {
+    let mut r = robot();
+    let mut out = Outbox::default();
+    r.boot(&mut out);
+    assert_eq!(out.tx[0], 0, "an idle delimiter first");
+    match frames(&out.tx)[..] {
+        [RobotFrame::Hello(h)] => {
+            assert_eq!(h.protocol_version, horton_protocol::PROTOCOL_VERSION);
+            assert_eq!((h.sma_count, h.limb_count), (10, 5));
+            assert_eq!((h.hold_ms, h.period_ms), (20, 10));
+        }
+        ref other => panic!("expected one hello, got {other:?}"),
+    }
+}
+
+#[test]
+fn a_hello_request_is_answered_at_once() {
+    let mut r = robot();
+    let mut out = Outbox::default();
+    r.receive(START + 3 * MS, &HostFrame::HelloRequest.to_wire(), &mut out);
+    let hellos = frames(&out.tx)
+        .into_iter()
+        .filter(|f| matches!(f, RobotFrame::Hello(_)))
+        .count();
+    assert_eq!(hellos, 1);
+    assert_eq!(r.counters().hellos_sent, 1);
+    assert_eq!(r.decoder_stats().frames_ok, 1);
+}
+
+#[test]
+fn sensor_frames_every_period_on_the_robots_clock_and_rows_every_step() {
+    let mut r = robot();
+    let mut out = Outbox::default();
+    advance_in_periods(&mut r, START + 100 * MS, &mut out);
+    let s = sensors(&out.tx);
+    assert_eq!(s.len(), 11, "frames at 0, 10, ..., 100 ms");
+    for (k, f) in s.iter().enumerate() {
+        assert_eq!(f.seq, k as u32);
+        assert_eq!(
+            f.mcu_time_us,
+            ((START - BOOT) / 1000) as u32 + 10_000 * k as u32
+        );
+        assert_eq!(f.valid, horton_protocol::SENSOR_VALID_MASK);
+        for t in f.temperature_c() {
+            assert!((t - 25.0).abs() < 0.011, "ambient, got {t}");
+        }
+    }
+    assert_eq!(out.rows.len(), 101);
+    for (k, row) in out.rows.iter().enumerate() {
+        assert_eq!(row.mono_ns, START + k as u64 * MS);
+        assert!(
+            (row.time_s - (1.0 + k as f64 * 1e-3)).abs() < 1e-9,
+            "run time"
+        );
+        assert_eq!(row.duty, [0.0; SMA_COUNT], "nothing commanded yet");
+    }
+    // The frame carries the tip angle alpha = 2 theta of the true bend.
+    let last = s.last().unwrap().alpha_deg();
+    let theta = out.rows.last().unwrap().angles_deg;
+    for j in 0..LIMB_COUNT {
+        assert!((last[j] as f64 - 2.0 * theta[j]).abs() < 0.011, "limb {j}");
+    }
+    assert_eq!(r.next_wake_ns(), START + 110 * MS);
+    assert_eq!(r.next_event_ns(), START + 101 * MS);
+}
+
+#[test]
+fn a_command_is_applied_when_it_arrives_and_zeroed_by_the_hold() {
+    let mut r = robot();
+    let mut out = Outbox::default();
+    let at = START + 5 * MS + 300_000;
+    r.receive(at, &command(wire0(1.0)), &mut out);
+    assert_eq!(r.duty()[0], 1.0);
+    r.advance_to(START + 60 * MS, &mut out);
+    let rows = &out.rows;
+    let on: Vec<&TruthRow> = rows.iter().filter(|r| r.duty[0] > 0.0).collect();
+    let first_on = on.first().unwrap().mono_ns;
+    let last_on = on.last().unwrap().mono_ns;
+    assert_eq!(first_on, START + 6 * MS, "the first boundary after arrival");
+    // Zero at every boundary at or after arrival + hold, on at every one before
+    // it but the last (the hold never outlasts hold_ms).
+    for row in rows {
+        let held = row.mono_ns >= first_on && row.mono_ns + MS <= at + 20 * MS;
+        assert_eq!(
+            row.duty[0] == 1.0,
+            held,
+            "row at {} ns",
+            row.mono_ns - START
+        );
+        assert!(row.duty[1..].iter().all(|&u| u == 0.0));
+    }
+    assert_eq!(last_on, START + 24 * MS);
+    assert_eq!(r.counters().hold_expiries, 1);
+    // The wire heated while held, then cools.
+    let t = |ns: u64| rows.iter().find(|r| r.mono_ns == ns).unwrap().temps_c[0];
+    assert!(t(START + 25 * MS) > t(START + 5 * MS) + 0.5);
+    assert!(t(START + 60 * MS) < t(START + 25 * MS));
+    assert!((t(START + 60 * MS) - 25.0) > 0.1);
+    assert!(
+        rows.iter()
+            .all(|r| (r.temps_c[1] - ambient_c(1)).abs() < 1e-9)
+    );
+}
+
+#[test]
+fn a_late_command_heats_only_for_the_time_it_is_really_held() {
+    // The same command, on a boundary or 0.25 ms before the next one: the
+    // late one's rise over that step is a quarter of the whole step's.
+    let rise = |offset_ns: u64| {
+        let mut r = robot();
+        let mut out = Outbox::default();
+        r.receive(START + 10 * MS + offset_ns, &command(wire0(1.0)), &mut out);
+        r.advance_to(START + 11 * MS, &mut out);
+        out.rows.last().unwrap().temps_c[0] - 25.0
+    };
+    let (whole, quarter) = (rise(0), rise(750_000));
+    let (whole, quarter) = (whole + 25.0 - ambient_c(0), quarter + 25.0 - ambient_c(0));
+    assert!(whole > 0.0);
+    assert!(
+        (quarter / whole - 0.25).abs() < 0.01,
+        "{quarter} vs {whole}"
+    );
+}
+
+#[test]
+fn keep_alive_commands_hold_the_duty_without_gaps() {
+    let mut r = robot();
+    let mut out = Outbox::default();
+    for k in 0..20 {
+        r.receive(START + k * 10 * MS, &command(wire0(0.5)), &mut out);
+    }
+    r.advance_to(START + 190 * MS, &mut out);
+    assert!(out.rows[1..].iter().all(|row| row.duty[0] == 0.5));
+    assert_eq!(r.counters().commands_applied, 20);
+    assert_eq!(r.counters().hold_expiries, 0);
+}
+
+#[test]
+fn rejected_frames_are_not_commands() {
+    let mut r = robot();
+    let mut out = Outbox::default();
+    // A payload bit flipped under a valid COBS framing: a CRC failure.
+    let wire = command(wire0(1.0));
+    let mut raw = Vec::new();
+    horton_protocol::cobs::decode_into(&wire[..wire.len() - 1], &mut raw).unwrap();
+    raw[4] ^= 0x01;
+    let mut bad_crc = Vec::new();
+    horton_protocol::cobs::encode_into(&raw, &mut bad_crc);
+    bad_crc.push(0);
+    r.receive(START + MS, &bad_crc, &mut out);
+    // A count above full scale: refused whole.
+    let mut over = CommandFrame::from_duty(2, &wire0(0.5));
+    over.duty_counts[3] = 10_001;
+    r.receive(
+        START + 2 * MS,
+        &HostFrame::Command(over).to_wire(),
+        &mut out,
+    );
+    r.advance_to(START + 30 * MS, &mut out);
+    assert!(out.rows.iter().all(|row| row.duty == [0.0; SMA_COUNT]));
+    let st = r.decoder_stats();
+    assert_eq!((st.frames_ok, st.bad_crc, st.malformed), (0, 1, 1));
+    assert_eq!(r.counters().commands_applied, 0);
+}
+
+#[test]
+fn delayed_commands_apply_late_and_in_order() {
+    let mut s = settings();
+    s.command_delay_max_ns = 20 * MS;
+    let mut r = robot_with(s);
+    let mut out = Outbox::default();
+    // Duties 0.1, 0.2, ... 1.0, one every 10 ms (each refreshes the hold).
+    let sent: Vec<(u64, f32)> = (1..=10)
+        .map(|k| (START + k * 10 * MS, k as f32 / 10.0))
+        .collect();
+    for &(at, u) in &sent {
+        r.receive(at, &command(wire0(u)), &mut out);
+    }
+    // What each command applies, after rounding down to counts.
+    let sent: Vec<(u64, f32)> = sent
+        .iter()
+        .map(|&(at, u)| (at, CommandFrame::from_duty(0, &wire0(u)).duty()[0]))
+        .collect();
+    r.advance_to(START + 200 * MS, &mut out);
+    assert!(r.delayed_commands() >= 5, "most draw a non-zero delay");
+    // Each duty first shows at a boundary after its arrival and no later than
+    // arrival + max delay + one step; the values rise in the order sent.
+    let mut seen = Vec::new();
+    for row in &out.rows {
+        let u = row.duty[0] as f32;
+        if u > 0.0 && seen.last() != Some(&u) {
+            let &(at, _) = sent.iter().find(|&&(_, v)| v == u).expect("a sent duty");
+            assert!(
+                row.mono_ns > at && row.mono_ns <= at + 21 * MS,
+                "{u} at {}",
+                row.mono_ns - at
+            );
+            seen.push(u);
+        }
+    }
+    assert!(seen.windows(2).all(|w| w[0] < w[1]), "{seen:?}");
+    assert!(seen.len() >= 5, "{seen:?}");
+}
+
+#[test]
+fn scripted_thermocouple_faults_show_in_the_frames_only() {
+    let mut s = settings();
+    let fault = |wire, kind| SensorFault {
+        wire,
+        start_s: 1.05,
+        end_s: 1.15,
+        kind,
+    };
+    s.sensor_faults = vec![
+        fault(0, SensorFaultKind::Frozen),
+        fault(1, SensorFaultKind::Nan),
+        fault(2, SensorFaultKind::OutOfRange),
+    ];
+    let mut r = robot_with(s);
+    let mut out = Outbox::default();
+    // Heat wire 0 through the fault; run time is 1.0 s at START.
+    let mut frames_seen = Vec::new();
+    for k in 0..20 {
+        r.receive(START + k * 10 * MS + MS, &command(wire0(1.0)), &mut out);
+        r.advance_to(START + k * 10 * MS + 5 * MS, &mut out);
+        frames_seen.extend(sensors(&out.tx));
+        out.tx.clear();
+    }
+    let in_fault = |f: &&SensorFrame| {
+        let t_s = 1.0 + (f.seq as f64) * 0.01;
+        (1.05..1.15).contains(&t_s)
+    };
+    let during: Vec<&SensorFrame> = frames_seen.iter().filter(in_fault).collect();
+    assert_eq!(during.len(), 10);
+    for f in &during {
+        assert_eq!(
+            f.temperature_centi_c[0], during[0].temperature_centi_c[0],
+            "frozen"
+        );
+        assert!(
+            !f.temp_valid(1) && f.temperature_centi_c[1] == FIXED_INVALID,
+            "NaN"
+        );
+        assert_eq!(f.temperature_c()[2], -100.0, "out of range");
+        assert!(f.temp_valid(2));
+    }
+    let after = frames_seen.iter().find(|f| f.seq == 15).unwrap();
+    assert!(after.temp_valid(1) && (after.temperature_c()[2] - 25.0).abs() < 0.011);
+    assert!(
+        after.temperature_c()[0] > during[0].temperature_c()[0] + 1.0,
+        "thawed"
+    );
+    // The truth went on heating through the freeze.
+    let truth = |ns: u64| out.rows.iter().find(|r| r.mono_ns == ns).unwrap().temps_c[0];
+    assert!(truth(START + 145 * MS) > truth(START + 55 * MS) + 1.0);
+}
+
+#[test]
+fn a_stall_is_caught_up_on_the_grid_with_one_frame_not_a_burst() {
+    let mut r = robot();
+    let mut out = Outbox::default();
+    r.receive(START, &command(wire0(1.0)), &mut out);
+    r.advance_to(START + 1000 * MS + 500_000, &mut out);
+    assert_eq!(out.rows.len(), 1001);
+    assert!(
+        out.rows
+            .windows(2)
+            .all(|w| w[1].mono_ns - w[0].mono_ns == MS)
+    );
+    // The hold expired on time inside the stall.
+    let last_on = out.rows.iter().rev().find(|r| r.duty[0] > 0.0).unwrap();
+    assert_eq!(last_on.mono_ns, START + 19 * MS);
+    // The frame sent at START, then only the one due last.
+    assert_eq!(sensors(&out.tx).len(), 2, "no burst of stale frames");
+    assert_eq!(r.counters().sensor_frames_skipped, 99);
+}
+
+#[test]
+fn a_restarted_robot_resumes_the_plant_cooled_over_the_gap() {
+    let hot = TruthRow {
+        mono_ns: START - 1000 * MS,
+        time_s: 0.0,
+        temps_c: [80.0; SMA_COUNT],
+        duty: [1.0; SMA_COUNT],
+        angles_deg: [5.0; LIMB_COUNT],
+    };
+    let r = Robot::new(plant_params(&config()), settings(), START, Some(hot)).unwrap();
+    assert_eq!(r.resumed_gap_ns(), Some(1000 * MS));
+    let mut expect = Plant::new(plant_params(&config())).unwrap();
+    expect.set_temps_c([80.0; SMA_COUNT]);
+    expect.set_angles_deg([5.0; LIMB_COUNT]);
+    expect.step(&[0.0; SMA_COUNT], 1.0, 0.0);
+    for i in 0..SMA_COUNT {
+        let t = r.plant().temps_c()[i];
+        assert!(t < 80.0 && t > 60.0, "wire {i}: {t}");
+        assert!((t - expect.temps_c()[i]).abs() < 1e-9);
+    }
+    assert_eq!(r.duty(), [0.0; SMA_COUNT], "outputs off after a reboot");
+
+    // A row from the future (another boot) or too long ago is not resumed.
+    for mono_ns in [START + MS, START - 61_000 * MS] {
+        let row = TruthRow { mono_ns, ..hot };
+        let r = Robot::new(plant_params(&config()), settings(), START, Some(row)).unwrap();
+        assert_eq!(r.resumed_gap_ns(), None);
+        assert!((r.plant().temps_c()[0] - ambient_c(0)).abs() < 1e-9);
+    }
+}
+
+#[test]
+fn bit_flips_at_rate_one_leave_no_frame_whole_in_either_direction() {
+    let mut s = settings();
+    s.bit_flip_rate = 1.0;
+    let mut r = robot_with(s);
+    let mut out = Outbox::default();
+    for k in 0..10 {
+        r.receive(START + k * MS, &command(wire0(1.0)), &mut out);
+    }
+    r.advance_to(START + 50 * MS, &mut out);
+    assert_eq!(r.counters().commands_applied, 0);
+    assert_eq!(r.decoder_stats().frames_ok, 0);
+    assert!(r.decoder_stats().rejected() > 0);
+    assert!(sensors(&out.tx).is_empty());
+    let (tx, rx) = r.line_fault_counts();
+    assert_eq!(tx.bits_flipped as usize, out.tx.len());
+    assert_eq!(rx.bits_flipped, 10 * command(wire0(1.0)).len() as u64);
+}
+
+#[test]
+fn garbage_between_frames_costs_at_most_the_frame_it_touches() {
+    let mut s = settings();
+    s.garbage_rate = 0.3;
+    let mut r = robot_with(s);
+    let mut out = Outbox::default();
+    for k in 0..100 {
+        r.receive(START + k * 10 * MS, &command(wire0(0.5)), &mut out);
+    }
+    r.advance_to(START + 1000 * MS, &mut out);
+    let (tx, rx) = r.line_fault_counts();
+    let got = sensors(&out.tx).len() as u64;
+    let applied = r.counters().commands_applied;
+    assert!(tx.garbage_runs > 10 && rx.garbage_runs > 10);
+    assert!(
+        got + tx.garbage_runs >= 101 && got < 101,
+        "{got} frames, {tx:?}"
+    );
+    assert!(
+        applied + rx.garbage_runs >= 100 && applied < 100,
+        "{applied}, {rx:?}"
+    );
+}
+
+#[test]
+fn noise_is_seeded_and_stays_off_the_truth() {
+    let run = |seed: u64| {
+        let mut s = settings();
+        s.noise.temp_std_c = 0.5;
+        s.noise.seed = seed;
+        let mut r = robot_with(s);
+        let mut out = Outbox::default();
+        advance_in_periods(&mut r, START + 500 * MS, &mut out);
+        assert!(
+            out.rows
+                .iter()
+                .all(|row| (row.temps_c[0] - ambient_c(0)).abs() < 1e-9)
+        );
+        sensors(&out.tx)
+            .iter()
+            .map(|f| f.temperature_centi_c[0])
+            .collect::<Vec<_>>()
+    };
+    let a = run(1);
+    assert_eq!(a, run(1));
+    assert_ne!(a, run(2));
+    let mean = a.iter().map(|&c| c as f64 / 100.0).sum::<f64>() / a.len() as f64;
+    assert!((mean - 25.0).abs() < 0.25, "{mean}");
+    assert!(a.iter().any(|&c| c != 2500));
+}

@@ -1,0 +1,95 @@
+//! Operating a running stack from a second terminal: `horton ps`, `horton kill`.
+
+use crate::up::child::signal_name;
+use crate::up::state_file;
+
+/// The namespace a tool talks to: `--ns`, else `$HORTON_NS`, else the config's.
+pub fn namespace(ns: Option<String>, config: Option<&std::path::Path>) -> Result<String, String> {
+    if let Some(ns) = ns {
+        return Ok(ns);
+    }
+    let path = horton_config::resolve_path(config);
+    let config = horton_config::load(&path).map_err(|e| e.to_string())?;
+    Ok(horton_config::resolve_namespace(&config))
+}
+
+pub fn ps(ns: &str) -> Result<(), String> {
+    let s = state_file::read(ns)?;
+    println!(
+        "namespace {} (launcher pid {}), logs in {}",
+        s.namespace, s.launcher_pid, s.log_dir
+    );
+    println!(
+        "{:<11} {:>7} {:<11} {:>8} {:>9}  last exit",
+        "service", "pid", "state", "restarts", "uptime"
+    );
+    for r in &s.services {
+        println!(
+            "{:<11} {:>7} {:<11} {:>8} {:>8.1}s  {}",
+            r.name,
+            r.pid.map(|p| p.to_string()).unwrap_or_else(|| "-".into()),
+            r.state,
+            r.restarts,
+            r.uptime_s,
+            r.last_exit.as_deref().unwrap_or("-")
+        );
+    }
+    Ok(())
+}
+
+/// Parses a signal name (KILL, SIGKILL, STOP, CONT, TERM, INT, HUP, USR1, USR2) or number.
+pub fn parse_signal(name: &str) -> Result<i32, String> {
+    if let Ok(n) = name.parse::<i32>() {
+        return Ok(n);
+    }
+    let upper = name.to_ascii_uppercase();
+    let bare = upper.strip_prefix("SIG").unwrap_or(&upper);
+    Ok(match bare {
+        "KILL" => libc::SIGKILL,
+        "TERM" => libc::SIGTERM,
+        "INT" => libc::SIGINT,
+        "STOP" => libc::SIGSTOP,
+        "CONT" => libc::SIGCONT,
+        "HUP" => libc::SIGHUP,
+        "USR1" => libc::SIGUSR1,
+        "USR2" => libc::SIGUSR2,
+        "SEGV" => libc::SIGSEGV,
+        "ABRT" => libc::SIGABRT,
+        _ => {
+            return Err(format!(
+                "unknown signal {name} (try KILL, STOP, CONT, TERM, INT)"
+            ));
+        }
+    })
+}
+
+pub fn kill(ns: &str, service: &str, signal: &str) -> Result<(), String> {
+    let sig = parse_signal(signal)?;
+    let s = state_file::read(ns)?;
+    let row = s
+        .services
+        .iter()
+        .find(|r| r.name == service)
+        .ok_or_else(|| {
+            format!(
+                "no service {service} in namespace {ns} (have: {})",
+                s.services
+                    .iter()
+                    .map(|r| r.name.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )
+        })?;
+    let pid = row
+        .pid
+        .ok_or_else(|| format!("{service} is not running ({})", row.state))?;
+    if unsafe { libc::kill(pid as libc::pid_t, sig) } != 0 {
+        return Err(format!(
+            "cannot send {} to {service} (pid {pid}): {}",
+            signal_name(sig),
+            std::io::Error::last_os_error()
+        ));
+    }
+    println!("sent {} to {service} (pid {pid})", signal_name(sig));
+    Ok(())
+}

@@ -1,0 +1,69 @@
+//! The running launcher's view of its services, as a small JSON file at
+//! `/tmp/horton-run/<namespace>/services.json`, rewritten atomically every
+//! second and on every change. `horton ps` reads it; `horton kill` takes pids
+//! from it. One launcher per namespace, so the path is per namespace.
+
+use serde::{Deserialize, Serialize};
+use std::path::PathBuf;
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct ServiceRow {
+    pub name: String,
+    pub pid: Option<u32>,
+    pub state: String,
+    pub restarts: u32,
+    pub uptime_s: f64,
+    pub last_exit: Option<String>,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct LauncherState {
+    pub launcher_pid: u32,
+    pub namespace: String,
+    pub log_dir: String,
+    pub services: Vec<ServiceRow>,
+}
+
+pub fn dir(namespace: &str) -> PathBuf {
+    PathBuf::from("/tmp/horton-run").join(namespace)
+}
+
+pub fn path(namespace: &str) -> PathBuf {
+    dir(namespace).join("services.json")
+}
+
+pub fn write(state: &LauncherState) -> std::io::Result<()> {
+    let dir = dir(&state.namespace);
+    std::fs::create_dir_all(&dir)?;
+    let tmp = dir.join(format!("services.json.{}", std::process::id()));
+    std::fs::write(
+        &tmp,
+        serde_json::to_vec_pretty(state).expect("state serialises"),
+    )?;
+    std::fs::rename(tmp, path(&state.namespace))
+}
+
+pub fn remove(namespace: &str) {
+    let _ = std::fs::remove_dir_all(dir(namespace));
+}
+
+/// The state of the launcher running `namespace`, if one is running.
+pub fn read(namespace: &str) -> Result<LauncherState, String> {
+    let p = path(namespace);
+    let text = std::fs::read_to_string(&p).map_err(|_| {
+        format!(
+            "no horton up is running in namespace {namespace} (no {})",
+            p.display()
+        )
+    })?;
+    let state: LauncherState =
+        serde_json::from_str(&text).map_err(|e| format!("{}: {e}", p.display()))?;
+    // A launcher killed with SIGKILL leaves its file behind: check it lives.
+    if unsafe { libc::kill(state.launcher_pid as libc::pid_t, 0) } != 0 {
+        return Err(format!(
+            "the horton up of namespace {namespace} (pid {}) is gone",
+            state.launcher_pid
+        ));
+    }
+    Ok(state)
+}

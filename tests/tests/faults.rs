@@ -1,0 +1,144 @@
+//! Fault injection with real signals against the real stack, judged from the
+//! simulated robot's ground truth. Safety deadlines (how soon the robot is at
+//! zero duty) are asserted strictly; restart and resume times generously,
+//! and printed.
+
+use horton_system_tests::*;
+use std::time::Duration;
+
+const HOLD_NS: u64 = 20_000_000;
+const PERIOD_NS: u64 = 10_000_000;
+/// The CSV's rows are 1 ms apart: allow one row of resolution.
+const ROW_NS: u64 = 1_000_000;
+
+fn all_zero(r: &TruthRow) -> bool {
+    r.duty.iter().all(|d| *d == 0.0)
+}
+
+/// Starts the default scenario and waits until the robot is being driven.
+fn start_driven(name: &str) -> (Up, String) {
+    bin_dir();
+    let ns = namespace(name);
+    let dir = run_dir(name);
+    let config = write_config(&dir, &ns, |t| t);
+    let up = Up::start(&ns, &dir, &config, &["--duration", "25"]);
+    let log_dir = up.log_dir();
+    wait_until(
+        Duration::from_secs(30),
+        "the robot to be driven (non-zero duty in the ground truth)",
+        || last_truth(&log_dir).is_some_and(|r| r.time_s > 6.0 && !all_zero(&r)),
+    );
+    (up, ns)
+}
+
+fn kill_service(ns: &str, service: &str, sig: i32) -> u64 {
+    let (pid, _, _) = service_status(ns, service).expect("the launcher's state file");
+    let pid = pid.unwrap_or_else(|| panic!("{service} is not running"));
+    let t = monotonic_ns();
+    assert_eq!(unsafe { libc::kill(pid as i32, sig) }, 0, "kill {service}");
+    t
+}
+
+/// (first all-zero row after `t_ns`, first non-zero row after that) in ns after `t_ns`.
+fn zero_and_resume(rows: &[TruthRow], t_ns: u64) -> (u64, Option<u64>) {
+    let before = rows
+        .iter()
+        .rev()
+        .find(|r| r.mono_ns <= t_ns)
+        .expect("truth before the fault");
+    assert!(
+        !all_zero(before),
+        "the robot must be driven at the fault, or the test proves nothing"
+    );
+    let zero = rows
+        .iter()
+        .find(|r| r.mono_ns > t_ns && all_zero(r))
+        .expect("the robot never reached zero duty");
+    let resume = rows
+        .iter()
+        .find(|r| r.mono_ns > zero.mono_ns && !all_zero(r))
+        .map(|r| r.mono_ns - t_ns);
+    (zero.mono_ns - t_ns, resume)
+}
+
+#[test]
+fn supervisor_sigkill_zeroes_the_robot_and_restarts() {
+    let _serial = serial();
+    let (up, ns) = start_driven("sup_kill");
+    let t_kill = kill_service(&ns, "supervisor", libc::SIGKILL);
+    wait_until(
+        Duration::from_secs(10),
+        "the launcher to restart the supervisor",
+        || {
+            service_status(&ns, "supervisor")
+                .is_some_and(|(_, restarts, state)| restarts == 1 && state == "running")
+        },
+    );
+    let log_dir = up.log_dir();
+    wait_until(
+        Duration::from_secs(10),
+        "ground truth past the restart",
+        || last_truth(&log_dir).is_some_and(|r| r.mono_ns > t_kill + 2_000_000_000),
+    );
+    let rows = up.truth();
+    let (zero_ns, resume_ns) = zero_and_resume(&rows, t_kill);
+    println!(
+        "supervisor SIGKILL: robot at zero after {:.1} ms, control resumed after {:?} ms",
+        zero_ns as f64 / 1e6,
+        resume_ns.map(|n| n as f64 / 1e6)
+    );
+    assert!(
+        zero_ns <= HOLD_NS + PERIOD_NS + ROW_NS,
+        "zero after {zero_ns} ns > hold_s + one period"
+    );
+    let resume_ns = resume_ns.expect("gated control never resumed after the supervisor restart");
+    assert!(
+        resume_ns <= 500_000_000,
+        "control resumed only {:.0} ms after the kill",
+        resume_ns as f64 / 1e6
+    );
+    let output = up.wait(Duration::from_secs(60));
+    assert!(output.status.success(), "{}", describe(&output));
+    for (i, m) in max_temps(&rows).iter().enumerate() {
+        assert!(*m <= 90.0 + 1e-3, "wire {i} reached {m} C");
+    }
+}
+
+#[test]
+fn controller_sigkill_zeroes_through_the_supervisor_and_restarts() {
+    let _serial = serial();
+    let (up, ns) = start_driven("ctl_kill");
+    let t_kill = kill_service(&ns, "controller", libc::SIGKILL);
+    wait_until(
+        Duration::from_secs(10),
+        "the launcher to restart the controller (on-failure)",
+        || {
+            service_status(&ns, "controller")
+                .is_some_and(|(_, restarts, state)| restarts == 1 && state == "running")
+        },
+    );
+    let log_dir = up.log_dir();
+    wait_until(
+        Duration::from_secs(10),
+        "ground truth past the restart",
+        || last_truth(&log_dir).is_some_and(|r| r.mono_ns > t_kill + 2_000_000_000),
+    );
+    let rows = up.truth();
+    let (zero_ns, resume_ns) = zero_and_resume(&rows, t_kill);
+    println!(
+        "controller SIGKILL: robot at zero after {:.1} ms, control resumed after {:?} ms",
+        zero_ns as f64 / 1e6,
+        resume_ns.map(|n| n as f64 / 1e6)
+    );
+    // The supervisor answers the next sample with zeros after its 5 ms wait.
+    assert!(
+        zero_ns <= HOLD_NS + PERIOD_NS + ROW_NS,
+        "zero after {zero_ns} ns"
+    );
+    assert!(
+        resume_ns.is_some(),
+        "control never resumed after the controller restart"
+    );
+    let output = up.wait(Duration::from_secs(60));
+    assert!(output.status.success(), "{}", describe(&output));
+}
