@@ -70,6 +70,14 @@ fn only_the_gate_builds_a_safe_command() {
         let text = non_test_text(&f);
         // A struct literal `SafeCommand {` (not `struct SafeCommand {`, not `for SafeCommand {`).
         for (i, _) in text.match_indices("SafeCommand {") {
+            // Only the identifier itself, not e.g. `RecordedSafeCommand {`.
+            if text[..i]
+                .chars()
+                .next_back()
+                .is_some_and(|c| c.is_alphanumeric() || c == '_')
+            {
+                continue;
+            }
             let before = text[..i].trim_end();
             if before.ends_with("struct") || before.ends_with("for") {
                 continue;

@@ -24,7 +24,7 @@ impl Trajectory {
             return Err("a trajectory needs at least one waypoint".into());
         }
         for (k, pair) in waypoints.windows(2).enumerate() {
-            if !(pair[1].time_s > pair[0].time_s) {
+            if pair[1].time_s <= pair[0].time_s || pair[1].time_s.is_nan() {
                 return Err(format!(
                     "waypoint {} time {} s is not after waypoint {k}'s {} s",
                     k + 1,

@@ -4,11 +4,9 @@
 //! format version bump). The bodies are this crate's own structs: the sample
 //! types in `horton-msgs` stay free of any serialisation dependency.
 
-use crate::record::{Record, Sample, Session};
+use crate::record::{Record, RecordedSafeCommand, Sample, Session};
 use bincode::{Decode, Encode};
-use horton_msgs::{
-    DriverStats, LIMB_COUNT, PoseCommand, SMA_COUNT, SafeCommand, SensorSample, Setpoint,
-};
+use horton_msgs::{DriverStats, LIMB_COUNT, PoseCommand, SMA_COUNT, SensorSample, Setpoint};
 
 /// Fixed-width little-endian integers, so that every field has a fixed offset.
 /// The limit keeps a crafted length field from asking for a huge allocation.
@@ -167,8 +165,8 @@ impl From<PoseCmdRec> for PoseCommand {
     }
 }
 
-impl From<&SafeCommand> for SafeCmdRec {
-    fn from(s: &SafeCommand) -> Self {
+impl From<&RecordedSafeCommand> for SafeCmdRec {
+    fn from(s: &RecordedSafeCommand) -> Self {
         Self {
             seq: s.seq,
             stamp_ns: s.stamp_ns,
@@ -181,7 +179,7 @@ impl From<&SafeCommand> for SafeCmdRec {
         }
     }
 }
-impl From<SafeCmdRec> for SafeCommand {
+impl From<SafeCmdRec> for RecordedSafeCommand {
     fn from(r: SafeCmdRec) -> Self {
         Self {
             seq: r.seq,

@@ -6,7 +6,7 @@
 //! Header and rows come from one field walk, so they cannot disagree.
 
 use crate::record::Sample;
-use horton_msgs::{DriverStats, PoseCommand, SafeCommand, SensorSample, Setpoint, Topic};
+use horton_msgs::{DriverStats, PoseCommand, SensorSample, Setpoint, Topic};
 use std::io::{self, Write};
 
 /// The file a topic is exported to, e.g. `sensor.csv`.
@@ -83,7 +83,7 @@ fn shape(topic: Topic) -> Sample {
         Topic::Sensor => Sample::Sensor(SensorSample::invalid()),
         Topic::Setpoint => Sample::Setpoint(Setpoint::default()),
         Topic::PoseCmd => Sample::PoseCmd(PoseCommand::zero()),
-        Topic::SafeCmd => Sample::SafeCmd(SafeCommand {
+        Topic::SafeCmd => Sample::SafeCmd(crate::RecordedSafeCommand {
             seq: 0,
             stamp_ns: 0,
             sensor_seq: 0,

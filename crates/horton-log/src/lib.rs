@@ -77,7 +77,7 @@ pub use export::{ExportSummary, export_csv, export_csv_with};
 pub use frame::{Damage, FRAME_HEADER_LEN, RECORD_MAGIC};
 pub use gaps::{GapCounter, SeqEvent, SeqStats, SeqTracker};
 pub use reader::{Entry, LogReader};
-pub use record::{PerTopic, Record, Sample, Session, TOPICS, topic_index};
+pub use record::{PerTopic, Record, RecordedSafeCommand, Sample, Session, TOPICS, topic_index};
 pub use summary::{AppendPlan, DamagedSpan, SessionMark, Summary, plan_append, summarize};
 pub use writer::LogWriter;
 

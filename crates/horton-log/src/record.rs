@@ -40,13 +40,44 @@ impl<T> PerTopic<T> {
     }
 }
 
+/// A `SafeCommand` as recorded: the same fields, but a type of the log's own,
+/// so that reading a log never fabricates a command that could be sent
+/// (only the supervisor's gate builds `SafeCommand`s).
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[repr(C)]
+pub struct RecordedSafeCommand {
+    pub seq: u64,
+    pub stamp_ns: u64,
+    pub sensor_seq: u64,
+    pub duty: [f32; horton_msgs::SMA_COUNT],
+    pub u_max: [f32; horton_msgs::SMA_COUNT],
+    pub requested: [f32; horton_msgs::SMA_COUNT],
+    pub limited: u32,
+    pub faults: u32,
+}
+
+impl From<&SafeCommand> for RecordedSafeCommand {
+    fn from(s: &SafeCommand) -> Self {
+        Self {
+            seq: s.seq,
+            stamp_ns: s.stamp_ns,
+            sensor_seq: s.sensor_seq,
+            duty: s.duty,
+            u_max: s.u_max,
+            requested: s.requested,
+            limited: s.limited,
+            faults: s.faults,
+        }
+    }
+}
+
 /// A sample of any recorded topic.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Sample {
     Sensor(SensorSample),
     Setpoint(Setpoint),
     PoseCmd(PoseCommand),
-    SafeCmd(SafeCommand),
+    SafeCmd(RecordedSafeCommand),
     DriverStats(DriverStats),
 }
 
@@ -90,7 +121,7 @@ impl From<PoseCommand> for Sample {
 }
 impl From<SafeCommand> for Sample {
     fn from(s: SafeCommand) -> Self {
-        Sample::SafeCmd(s)
+        Sample::SafeCmd(RecordedSafeCommand::from(&s))
     }
 }
 impl From<DriverStats> for Sample {

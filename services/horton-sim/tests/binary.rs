@@ -1,0 +1,561 @@
+//! The real `horton-sim` binary, as a driver sees it: through the
+//! `<log-dir>/robot.pty` symlink, opened with serialport (`exclusive(false)`),
+//! and through the ground truth it writes. Every wait has a deadline.
+
+use std::io::{BufRead, BufReader, ErrorKind, Read, Write};
+use std::path::{Path, PathBuf};
+use std::process::{Child, ChildStdout, Command, ExitStatus, Stdio};
+use std::time::{Duration, Instant};
+
+use horton_protocol::{CommandFrame, Decoder, Hello, HostFrame, RobotFrame, WireFrame};
+use horton_sim::truth::{self, TruthRow};
+use serialport::{ClearBuffer, SerialPort, TTYPort};
+
+const MS: u64 = 1_000_000;
+
+/// The machine has 2 cores: tests that judge timing run one at a time.
+static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
+}
+const HOLD_NS: u64 = 20 * MS;
+const STEP_NS: u64 = MS;
+
+fn config_path() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/horton.toml")
+}
+
+fn monotonic_ns() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime writes into the timespec we own.
+    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+fn fresh_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("horton-sim-test-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// Polls `f` every 5 ms until it gives a value or `timeout` passes.
+fn wait_for<T>(timeout: Duration, what: &str, mut f: impl FnMut() -> Option<T>) -> T {
+    let deadline = Instant::now() + timeout;
+    loop {
+        if let Some(v) = f() {
+            return v;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "timed out after {timeout:?} waiting for {what}"
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+/// A running simulator; killed if the test panics.
+struct Sim {
+    child: Option<Child>,
+    dir: PathBuf,
+    log: PathBuf,
+}
+
+impl Sim {
+    fn start(dir: &Path) -> Self {
+        Self::start_as(dir, &[])
+    }
+
+    /// `wrapper`: a command to run the binary under (e.g. setpriv).
+    fn start_as(dir: &Path, wrapper: &[&str]) -> Self {
+        let log = dir.join("sim.log");
+        let out = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(&log)
+            .unwrap();
+        let bin = env!("CARGO_BIN_EXE_horton-sim");
+        let mut cmd = match wrapper {
+            [] => Command::new(bin),
+            [first, rest @ ..] => {
+                let mut c = Command::new(first);
+                c.args(rest).arg(bin);
+                c
+            }
+        };
+        let child = cmd
+            .arg("--log-dir")
+            .arg(dir)
+            .env("HORTON_CONFIG", config_path())
+            .env_remove("HORTON_LOG_DIR")
+            .stdout(out.try_clone().unwrap())
+            .stderr(out)
+            .spawn()
+            .expect("horton-sim starts");
+        Self {
+            child: Some(child),
+            dir: dir.to_path_buf(),
+            log,
+        }
+    }
+
+    fn link(&self) -> PathBuf {
+        self.dir.join("robot.pty")
+    }
+
+    fn log(&self) -> String {
+        std::fs::read_to_string(&self.log).unwrap_or_default()
+    }
+
+    /// Waits until the simulator announced its pty and the symlink points at
+    /// an existing device; returns the device.
+    fn wait_ready(&self, announcements: usize) -> PathBuf {
+        wait_for(Duration::from_secs(20), "the simulator's robot.pty", || {
+            if self.log().matches("horton-sim: robot on").count() < announcements {
+                return None;
+            }
+            std::fs::read_link(self.link()).ok().filter(|t| t.exists())
+        })
+    }
+
+    fn signal(&self, sig: libc::c_int) {
+        let pid = self.child.as_ref().unwrap().id() as libc::pid_t;
+        // SAFETY: a signal to our own child, which we have not reaped.
+        assert_eq!(unsafe { libc::kill(pid, sig) }, 0);
+    }
+
+    /// Sends `sig` and waits (bounded) for the exit.
+    fn stop(&mut self, sig: libc::c_int) -> ExitStatus {
+        self.signal(sig);
+        let mut child = self.child.take().unwrap();
+        wait_for(Duration::from_secs(10), "the simulator to exit", || {
+            child.try_wait().unwrap()
+        })
+    }
+}
+
+impl Drop for Sim {
+    fn drop(&mut self) {
+        if let Some(mut c) = self.child.take() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+/// The driver's side of the link.
+struct Link {
+    port: TTYPort,
+    decoder: Decoder<RobotFrame>,
+}
+
+impl Link {
+    fn open(path: &Path) -> Self {
+        let port = serialport::new(path.to_str().unwrap(), 115_200)
+            .timeout(Duration::from_millis(10))
+            .exclusive(false)
+            .open_native()
+            .unwrap_or_else(|e| panic!("opening {}: {e}", path.display()));
+        port.clear(ClearBuffer::Input).unwrap();
+        let mut decoder = Decoder::new();
+        // Opened mid-stream: the first run is a frame's tail.
+        decoder.resync();
+        Self { port, decoder }
+    }
+
+    /// Writes a frame; returns CLOCK_MONOTONIC just before and just after.
+    fn send(&mut self, frame: &HostFrame) -> (u64, u64) {
+        let bytes = frame.to_wire();
+        let before = monotonic_ns();
+        self.port.write_all(&bytes).unwrap();
+        (before, monotonic_ns())
+    }
+
+    /// Reads frames until `f` returns a value or the timeout passes.
+    fn read_until<T>(
+        &mut self,
+        timeout: Duration,
+        what: &str,
+        mut f: impl FnMut(RobotFrame, Instant) -> Option<T>,
+    ) -> T {
+        let deadline = Instant::now() + timeout;
+        let mut buf = [0u8; 1024];
+        loop {
+            match self.port.read(&mut buf) {
+                Ok(n) => {
+                    let now = Instant::now();
+                    self.decoder.push(&buf[..n]);
+                    while let Some(frame) = self.decoder.next_frame() {
+                        if let Some(v) = f(frame, now) {
+                            return v;
+                        }
+                    }
+                }
+                Err(e) if e.kind() == ErrorKind::TimedOut => {}
+                Err(e) => panic!("reading the port: {e}"),
+            }
+            assert!(
+                Instant::now() < deadline,
+                "timed out after {timeout:?} waiting for {what}"
+            );
+        }
+    }
+
+    /// Asks for a hello every 200 ms, as the driver does (the first answer
+    /// can be the run that the resync after opening drops).
+    fn hello(&mut self) -> Hello {
+        let deadline = Instant::now() + Duration::from_secs(5);
+        loop {
+            self.send(&HostFrame::HelloRequest);
+            let asked = Instant::now();
+            let mut hello = None;
+            self.read_until(deadline - Instant::now(), "a hello", |f, at| match f {
+                RobotFrame::Hello(h) => {
+                    hello = Some(h);
+                    Some(())
+                }
+                RobotFrame::Sensor(_) => (at > asked + Duration::from_millis(200)).then_some(()),
+            });
+            if let Some(h) = hello {
+                return h;
+            }
+        }
+    }
+}
+
+fn rows(dir: &Path) -> Vec<TruthRow> {
+    truth::read(&dir.join(truth::FILE_NAME)).unwrap_or_default()
+}
+
+/// Waits until the truth holds a row at or after `mono_ns`.
+fn rows_until(dir: &Path, mono_ns: u64) -> Vec<TruthRow> {
+    wait_for(Duration::from_secs(10), "truth rows", || {
+        let r = rows(dir);
+        r.last().is_some_and(|l| l.mono_ns >= mono_ns).then_some(r)
+    })
+}
+
+#[test]
+fn hello_on_request_sensor_frames_at_the_period_and_a_clean_stop() {
+    let _serial = serial();
+    let dir = fresh_dir("hello");
+    let mut sim = Sim::start(&dir);
+    let slave = sim.wait_ready(1);
+    let mut link = Link::open(&sim.link());
+    let hello = link.hello();
+    assert_eq!(
+        hello,
+        Hello::new(20, 10),
+        "version, counts, hold_ms and period_ms"
+    );
+
+    let mut got = Vec::new();
+    link.read_until(Duration::from_secs(10), "100 sensor frames", |f, at| {
+        if let RobotFrame::Sensor(s) = f {
+            got.push((s, at));
+        }
+        (got.len() == 100).then_some(())
+    });
+    let span = got[99].1 - got[0].1;
+    let clock_us = got[99].0.mcu_time_us.wrapping_sub(got[0].0.mcu_time_us);
+    println!("100 sensor frames over {span:?}; robot clock {clock_us} us");
+    for w in got.windows(2) {
+        assert_eq!(w[1].0.seq, w[0].0.seq.wrapping_add(1), "seq counts frames");
+        // Sampled on the 10 ms grid (a frame the robot was too late for is
+        // skipped, never sent late).
+        let d = w[1].0.mcu_time_us.wrapping_sub(w[0].0.mcu_time_us);
+        assert!(d > 0 && d % 10_000 == 0, "mcu_time_us step {d}");
+    }
+    // 99 periods: generous bounds, this machine stalls now and then.
+    assert!(
+        span > Duration::from_millis(800) && span < Duration::from_millis(3000),
+        "{span:?}"
+    );
+    assert!((990_000..1_500_000).contains(&clock_us), "{clock_us}");
+
+    let status = sim.stop(libc::SIGTERM);
+    assert!(
+        status.success(),
+        "exit on SIGTERM: {status:?}\n{}",
+        sim.log()
+    );
+    assert!(
+        std::fs::symlink_metadata(sim.link()).is_err(),
+        "the symlink is removed"
+    );
+    assert!(sim.log().contains("driver connected"), "{}", sim.log());
+    assert!(sim.log().contains("stopped on SIGTERM"), "{}", sim.log());
+    assert!(slave.starts_with("/dev/pts"), "{}", slave.display());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_full_duty_command_heats_its_wire_and_the_hold_zeroes_it_in_time() {
+    let _serial = serial();
+    let dir = fresh_dir("hold");
+    let sim = Sim::start(&dir);
+    sim.wait_ready(1);
+    let mut link = Link::open(&sim.link());
+    link.hello();
+
+    let mut full = [0.0f32; 10];
+    full[0] = 1.0;
+    // Like a driver: one command per 10 ms for 300 ms.
+    let (first_write, _) = link.send(&HostFrame::Command(CommandFrame::from_duty(0, &full)));
+    let mut last = (0, 0);
+    for k in 1..30u32 {
+        std::thread::sleep(Duration::from_millis(10));
+        last = link.send(&HostFrame::Command(CommandFrame::from_duty(k, &full)));
+    }
+    let (last_before, last_after) = last;
+    let all = rows_until(&dir, last_after + HOLD_NS + 100 * MS);
+
+    let on: Vec<&TruthRow> = all.iter().filter(|r| r.duty[0] > 0.0).collect();
+    assert!(!on.is_empty(), "no row with duty_0 > 0");
+    for r in &on {
+        assert_eq!(r.duty[0], 1.0, "full duty travels as 10000 counts");
+    }
+    assert!(
+        all.iter().all(|r| r.duty[1..].iter().all(|&u| u == 0.0)),
+        "only wire 0"
+    );
+    let before = all
+        .iter()
+        .rev()
+        .find(|r| r.mono_ns < first_write)
+        .expect("rows before");
+    let hottest = on.iter().map(|r| r.temps_c[0]).fold(f64::MIN, f64::max);
+    println!(
+        "wire 0: {:.2} C before, {hottest:.2} C at the end of 0.3 s on",
+        before.temps_c[0]
+    );
+    assert!(hottest > before.temps_c[0] + 5.0, "the wire heats");
+
+    // The safety deadline: zero from last write + hold + one step on.
+    let deadline = last_after + HOLD_NS + STEP_NS;
+    let late: Vec<&TruthRow> = all
+        .iter()
+        .filter(|r| r.mono_ns > deadline && r.duty != [0.0; 10])
+        .collect();
+    assert!(
+        late.is_empty(),
+        "non-zero duty after the hold deadline: {:?}",
+        late.first()
+    );
+    let last_on = on.last().unwrap().mono_ns;
+    let first_zero = all.iter().find(|r| r.mono_ns > last_on).unwrap().mono_ns;
+    println!(
+        "zero {:.3} ms after the last write (hold {} ms + step {} ms = {:.3} ms allowed)",
+        (first_zero as f64 - last_after as f64) / 1e6,
+        HOLD_NS / MS,
+        STEP_NS / MS,
+        (deadline - last_after) as f64 / 1e6
+    );
+    // And the hold is not cut short: the robot zeroes at the last step
+    // boundary before the hold lapses, so it held the last command for at
+    // least hold_ms less one step, counted from before the write.
+    assert!(
+        first_zero + STEP_NS > last_before + HOLD_NS,
+        "zeroed too early"
+    );
+    drop(sim);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_restarted_simulator_resumes_and_continues_the_truth_after_a_torn_row() {
+    let _serial = serial();
+    let dir = fresh_dir("restart");
+    let mut first = Sim::start(&dir);
+    first.wait_ready(1);
+    let mut link = Link::open(&first.link());
+    link.hello();
+    let mut full = [0.0f32; 10];
+    full[3] = 1.0;
+    for k in 0..40u32 {
+        link.send(&HostFrame::Command(CommandFrame::from_duty(k, &full)));
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    // The kill may land anywhere; wait until the heating is on disk first.
+    let hot = wait_for(Duration::from_secs(10), "heated rows on disk", || {
+        rows(&dir).iter().rev().find(|r| r.duty[3] > 0.0).copied()
+    });
+    first.stop(libc::SIGKILL);
+    drop(link);
+    let before = rows(&dir);
+    let last_before = *before.last().unwrap();
+    assert!(last_before.temps_c[3] > 30.0, "{:?}", last_before.temps_c);
+    // A row torn by the kill, as if it had died inside a write.
+    let path = dir.join(truth::FILE_NAME);
+    let mut f = std::fs::OpenOptions::new()
+        .append(true)
+        .open(&path)
+        .unwrap();
+    write!(f, "{},1.234000,25.0", last_before.mono_ns + MS).unwrap();
+    drop(f);
+
+    let restart_ns = monotonic_ns();
+    let mut second = Sim::start(&dir);
+    second.wait_ready(2);
+    let after = rows_until(&dir, restart_ns + 300 * MS);
+    let status = second.stop(libc::SIGINT);
+    assert!(status.success(), "exit on SIGINT: {status:?}");
+    assert!(
+        second.log().contains("continued after a torn row"),
+        "{}",
+        second.log()
+    );
+    assert!(
+        second.log().contains("resumed the plant"),
+        "{}",
+        second.log()
+    );
+
+    let text = std::fs::read_to_string(&path).unwrap();
+    assert_eq!(
+        text.lines().filter(|l| l.starts_with("mono_ns")).count(),
+        1,
+        "one header"
+    );
+    assert_eq!(text.lines().next().unwrap(), truth::header());
+    let unparsed: Vec<&str> = text
+        .lines()
+        .skip(1)
+        .filter(|l| truth::parse_row(l).is_none())
+        .collect();
+    assert_eq!(unparsed.len(), 1, "only the torn row: {unparsed:?}");
+    assert!(unparsed[0].starts_with(&(last_before.mono_ns + MS).to_string()));
+    let new_rows: Vec<&TruthRow> = after
+        .iter()
+        .filter(|r| r.mono_ns > last_before.mono_ns)
+        .collect();
+    assert!(!new_rows.is_empty());
+    assert!(
+        after.windows(2).all(|w| w[1].mono_ns > w[0].mono_ns),
+        "time goes on"
+    );
+    assert!(after.len() > before.len());
+    // The restarted robot starts from where the wire was, cooled over the
+    // gap, not from ambient; and with every output off.
+    let resumed = new_rows[0];
+    println!(
+        "wire 3: {:.2} C at the kill (last heated row {:.2} C), {:.2} C at the restart {:.0} ms later",
+        last_before.temps_c[3],
+        hot.temps_c[3],
+        resumed.temps_c[3],
+        (resumed.mono_ns - last_before.mono_ns) as f64 / 1e6
+    );
+    assert!(resumed.temps_c[3] < last_before.temps_c[3] && resumed.temps_c[3] > 27.0);
+    assert_eq!(resumed.duty, [0.0; 10]);
+
+    // The reader skips a torn last row too.
+    let whole = truth::read(&path).unwrap().len();
+    let text = std::fs::read(&path).unwrap();
+    std::fs::write(&path, &text[..text.len() - 7]).unwrap();
+    assert_eq!(truth::read(&path).unwrap().len(), whole - 1);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Not a test on its own: the "driver" child of the next test. It opens the
+/// port like the driver does, gets a hello, says so, and waits to be killed.
+#[test]
+fn driver_child() {
+    let Some(path) = std::env::var_os("HORTON_SIM_TEST_OPEN") else {
+        return;
+    };
+    let mut link = Link::open(Path::new(&path));
+    link.hello();
+    println!("OPENED uid {}", unsafe { libc::getuid() });
+    std::io::stdout().flush().unwrap();
+    std::thread::sleep(Duration::from_secs(60));
+}
+
+fn spawn_driver_child(pty: &Path, wrapper: &[&str]) -> (Child, BufReader<ChildStdout>) {
+    let exe = std::env::current_exe().unwrap();
+    let mut cmd = match wrapper {
+        [] => Command::new(&exe),
+        [first, rest @ ..] => {
+            let mut c = Command::new(first);
+            c.args(rest).arg(&exe);
+            c
+        }
+    };
+    let mut child = cmd
+        .args(["--exact", "driver_child", "--nocapture", "--test-threads=1"])
+        .env("HORTON_SIM_TEST_OPEN", pty)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .unwrap();
+    let out = BufReader::new(child.stdout.take().unwrap());
+    (child, out)
+}
+
+/// Waits (bounded) for the child's "OPENED" line; the reading thread keeps
+/// the deadline even if the child hangs.
+fn wait_opened(out: BufReader<ChildStdout>) -> String {
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        // The harness prints "test driver_child ... " before the child's
+        // output; read to the end so that the child never writes to a
+        // closed pipe.
+        for line in out.lines().map_while(Result::ok) {
+            if line.contains("OPENED") {
+                let _ = tx.send(line);
+            }
+        }
+    });
+    rx.recv_timeout(Duration::from_secs(15))
+        .expect("the driver child opened the port and got a hello")
+}
+
+#[test]
+fn a_driver_killed_by_sigkill_can_reopen_the_port_as_an_ordinary_user() {
+    let _serial = serial();
+    let dir = fresh_dir("reopen");
+    // As root, run the simulator and both drivers as nobody: the exclusive
+    // lock trap of DESIGN.md section 7 only shows for an ordinary user.
+    let root = unsafe { libc::geteuid() } == 0;
+    let wrapper: &[&str] = if root {
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o777)).unwrap();
+        &[
+            "setpriv",
+            "--reuid=65534",
+            "--regid=65534",
+            "--clear-groups",
+        ]
+    } else {
+        &[]
+    };
+    let sim = Sim::start_as(&dir, wrapper);
+    sim.wait_ready(1);
+
+    let (mut first, out) = spawn_driver_child(&sim.link(), wrapper);
+    let line = wait_opened(out);
+    println!("first driver: {line}");
+    // SIGKILL: no chance to drop its port.
+    first.kill().unwrap();
+    first.wait().unwrap();
+
+    let (mut second, out) = spawn_driver_child(&sim.link(), wrapper);
+    let line = wait_opened(out);
+    println!("restarted driver: {line}");
+    if root {
+        assert!(line.contains("uid 65534"), "{line}");
+    }
+    second.kill().unwrap();
+    second.wait().unwrap();
+    drop(sim);
+    let mut log = String::new();
+    std::fs::File::open(dir.join("sim.log"))
+        .unwrap()
+        .read_to_string(&mut log)
+        .unwrap();
+    assert!(log.contains("driver connected"), "{log}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
