@@ -239,10 +239,15 @@ impl Shell {
         }
         match self.link.update(now, robot.decoder_stats().frames_ok) {
             Some(LinkChange::Connected) => println!("horton-sim: driver connected"),
-            Some(LinkChange::Lost) => println!(
-                "horton-sim: link lost (no valid frame for {} ms); holding every output at zero",
-                horton_sim::link::LINK_TIMEOUT_NS / 1_000_000
-            ),
+            Some(LinkChange::Lost) => {
+                println!(
+                    "horton-sim: link lost (no valid frame for {} ms); holding every output at zero",
+                    horton_sim::link::LINK_TIMEOUT_NS / 1_000_000
+                );
+                if let Err(e) = self.pty.release_exclusive() {
+                    eprintln!("horton-sim: cannot clear the port's exclusive flag: {e}");
+                }
+            }
             None => {}
         }
         if let Some(line) = self.reporter.poll(now, &self.stats(robot)) {

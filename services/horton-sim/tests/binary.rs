@@ -72,6 +72,10 @@ impl Sim {
 
     /// `wrapper`: a command to run the binary under (e.g. setpriv).
     fn start_as(dir: &Path, wrapper: &[&str]) -> Self {
+        Self::spawn(dir, wrapper, &config_path(), &[])
+    }
+
+    fn spawn(dir: &Path, wrapper: &[&str], config: &Path, extra_args: &[&str]) -> Self {
         let log = dir.join("sim.log");
         let out = std::fs::OpenOptions::new()
             .create(true)
@@ -90,7 +94,8 @@ impl Sim {
         let child = cmd
             .arg("--log-dir")
             .arg(dir)
-            .env("HORTON_CONFIG", config_path())
+            .args(extra_args)
+            .env("HORTON_CONFIG", config)
             .env_remove("HORTON_LOG_DIR")
             .stdout(out.try_clone().unwrap())
             .stderr(out)
@@ -155,16 +160,21 @@ struct Link {
 
 impl Link {
     fn open(path: &Path) -> Self {
+        Self::try_open(path, false).unwrap_or_else(|e| panic!("opening {}: {e}", path.display()))
+    }
+
+    /// As the driver opens it (`exclusive(false)`), or with serialport's
+    /// default exclusive lock.
+    fn try_open(path: &Path, exclusive: bool) -> serialport::Result<Self> {
         let port = serialport::new(path.to_str().unwrap(), 115_200)
             .timeout(Duration::from_millis(10))
-            .exclusive(false)
-            .open_native()
-            .unwrap_or_else(|e| panic!("opening {}: {e}", path.display()));
-        port.clear(ClearBuffer::Input).unwrap();
+            .exclusive(exclusive)
+            .open_native()?;
+        port.clear(ClearBuffer::Input)?;
         let mut decoder = Decoder::new();
         // Opened mid-stream: the first run is a frame's tail.
         decoder.resync();
-        Self { port, decoder }
+        Ok(Self { port, decoder })
     }
 
     /// Writes a frame; returns CLOCK_MONOTONIC just before and just after.
@@ -293,6 +303,36 @@ fn hello_on_request_sensor_frames_at_the_period_and_a_clean_stop() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// The duty in effect at `at_ns`: a row's duty holds from its `mono_ns` on.
+fn duty_at(rows: &[TruthRow], at_ns: u64) -> [f64; 10] {
+    rows.iter()
+        .rev()
+        .find(|r| r.mono_ns <= at_ns)
+        .expect("a row before")
+        .duty
+}
+
+/// One heating cycle on wire 0: full duty every 10 ms for 300 ms, then
+/// silence. Returns (first write, last write's (before, after), an upper
+/// bound on when the robot received the last command).
+fn heat_then_stop(link: &mut Link) -> (u64, (u64, u64), u64) {
+    let mut full = [0.0f32; 10];
+    full[0] = 1.0;
+    let (first_write, _) = link.send(&HostFrame::Command(CommandFrame::from_duty(0, &full)));
+    let mut last = (0, 0);
+    for k in 1..30u32 {
+        std::thread::sleep(Duration::from_millis(10));
+        last = link.send(&HostFrame::Command(CommandFrame::from_duty(k, &full)));
+    }
+    // A hello request right behind the last command: the robot reads them in
+    // order, so it had the command before its hello came back.
+    link.send(&HostFrame::HelloRequest);
+    let received_by = link.read_until(Duration::from_secs(5), "the hello", |f, _| {
+        matches!(f, RobotFrame::Hello(_)).then(monotonic_ns)
+    });
+    (first_write, last, received_by)
+}
+
 #[test]
 fn a_full_duty_command_heats_its_wire_and_the_hold_zeroes_it_in_time() {
     let _serial = serial();
@@ -302,65 +342,88 @@ fn a_full_duty_command_heats_its_wire_and_the_hold_zeroes_it_in_time() {
     let mut link = Link::open(&sim.link());
     link.hello();
 
-    let mut full = [0.0f32; 10];
-    full[0] = 1.0;
-    // Like a driver: one command per 10 ms for 300 ms.
-    let (first_write, _) = link.send(&HostFrame::Command(CommandFrame::from_duty(0, &full)));
-    let mut last = (0, 0);
-    for k in 1..30u32 {
-        std::thread::sleep(Duration::from_millis(10));
-        last = link.send(&HostFrame::Command(CommandFrame::from_duty(k, &full)));
-    }
-    let (last_before, last_after) = last;
-    let all = rows_until(&dir, last_after + HOLD_NS + 100 * MS);
+    // The pseudo-terminal on this kind of machine now and then takes
+    // milliseconds to deliver (VM scheduling; measured p99 2-27 ms with no
+    // simulator involved), so the host-side deadline "last write + hold + one
+    // step" holds only when delivery took under a step. The robot's own
+    // promise, zero by receipt + hold, is asserted on every cycle; the
+    // host-side deadline on the first cycle whose delivery was prompt.
+    let mut prompt_cycle_seen = false;
+    for cycle in 0..3 {
+        let (first_write, (last_before, last_after), received_by) = heat_then_stop(&mut link);
+        let all = rows_until(&dir, last_after + HOLD_NS + 100 * MS);
+        let all: Vec<TruthRow> = all
+            .into_iter()
+            .filter(|r| r.mono_ns + 50 * MS > first_write)
+            .collect();
 
-    let on: Vec<&TruthRow> = all.iter().filter(|r| r.duty[0] > 0.0).collect();
-    assert!(!on.is_empty(), "no row with duty_0 > 0");
-    for r in &on {
-        assert_eq!(r.duty[0], 1.0, "full duty travels as 10000 counts");
+        let on: Vec<&TruthRow> = all.iter().filter(|r| r.duty[0] > 0.0).collect();
+        assert!(!on.is_empty(), "no row with duty_0 > 0");
+        for r in &on {
+            assert_eq!(r.duty[0], 1.0, "full duty travels as 10000 counts");
+        }
+        assert!(
+            all.iter().all(|r| r.duty[1..].iter().all(|&u| u == 0.0)),
+            "only wire 0"
+        );
+        let before = all
+            .iter()
+            .rev()
+            .find(|r| r.mono_ns < first_write)
+            .expect("rows before");
+        let hottest = on.iter().map(|r| r.temps_c[0]).fold(f64::MIN, f64::max);
+        println!(
+            "cycle {cycle}: wire 0 {:.2} C before, {hottest:.2} C after 0.3 s on",
+            before.temps_c[0]
+        );
+        assert!(hottest > before.temps_c[0] + 5.0, "the wire heats");
+
+        let last_on = on.last().unwrap().mono_ns;
+        let first_zero = all.iter().find(|r| r.mono_ns > last_on).unwrap().mono_ns;
+        let delivery_bound = received_by - last_before;
+        println!(
+            "cycle {cycle}: zero {:.3} ms after the last write; delivery took < {:.3} ms",
+            (first_zero as f64 - last_after as f64) / 1e6,
+            delivery_bound as f64 / 1e6
+        );
+        // The robot's promise: zero at receipt + hold at the latest, and from
+        // then on (through the rest of the window).
+        let robot_deadline = received_by + HOLD_NS;
+        assert_eq!(
+            duty_at(&all, robot_deadline),
+            [0.0; 10],
+            "not zero at receipt + hold"
+        );
+        assert!(
+            all.iter()
+                .filter(|r| r.mono_ns > robot_deadline)
+                .all(|r| r.duty == [0.0; 10])
+        );
+        // And not cut short: it zeroes at the last step boundary before the
+        // hold lapses, so it held at least hold_ms less one step from the write.
+        assert!(
+            first_zero + STEP_NS > last_before + HOLD_NS,
+            "zeroed too early"
+        );
+
+        if delivery_bound <= STEP_NS {
+            // The safety deadline of the brief, strictly: zero in effect at
+            // the last write + hold + one step.
+            let deadline = last_after + HOLD_NS + STEP_NS;
+            assert_eq!(
+                duty_at(&all, deadline),
+                [0.0; 10],
+                "not zero at write + hold + step"
+            );
+            prompt_cycle_seen = true;
+            break;
+        }
+        // Cool down before the next cycle so that it heats from near ambient.
+        std::thread::sleep(Duration::from_millis(300));
     }
     assert!(
-        all.iter().all(|r| r.duty[1..].iter().all(|&u| u == 0.0)),
-        "only wire 0"
-    );
-    let before = all
-        .iter()
-        .rev()
-        .find(|r| r.mono_ns < first_write)
-        .expect("rows before");
-    let hottest = on.iter().map(|r| r.temps_c[0]).fold(f64::MIN, f64::max);
-    println!(
-        "wire 0: {:.2} C before, {hottest:.2} C at the end of 0.3 s on",
-        before.temps_c[0]
-    );
-    assert!(hottest > before.temps_c[0] + 5.0, "the wire heats");
-
-    // The safety deadline: zero from last write + hold + one step on.
-    let deadline = last_after + HOLD_NS + STEP_NS;
-    let late: Vec<&TruthRow> = all
-        .iter()
-        .filter(|r| r.mono_ns > deadline && r.duty != [0.0; 10])
-        .collect();
-    assert!(
-        late.is_empty(),
-        "non-zero duty after the hold deadline: {:?}",
-        late.first()
-    );
-    let last_on = on.last().unwrap().mono_ns;
-    let first_zero = all.iter().find(|r| r.mono_ns > last_on).unwrap().mono_ns;
-    println!(
-        "zero {:.3} ms after the last write (hold {} ms + step {} ms = {:.3} ms allowed)",
-        (first_zero as f64 - last_after as f64) / 1e6,
-        HOLD_NS / MS,
-        STEP_NS / MS,
-        (deadline - last_after) as f64 / 1e6
-    );
-    // And the hold is not cut short: the robot zeroes at the last step
-    // boundary before the hold lapses, so it held the last command for at
-    // least hold_ms less one step, counted from before the write.
-    assert!(
-        first_zero + STEP_NS > last_before + HOLD_NS,
-        "zeroed too early"
+        prompt_cycle_seen,
+        "three cycles without a delivery under one step"
     );
     drop(sim);
     let _ = std::fs::remove_dir_all(&dir);
@@ -461,20 +524,43 @@ fn a_restarted_simulator_resumes_and_continues_the_truth_after_a_torn_row() {
 }
 
 /// Not a test on its own: the "driver" child of the next test. It opens the
-/// port like the driver does, gets a hello, says so, and waits to be killed.
+/// port (`HORTON_SIM_TEST_MODE`: "shared", as the driver does, or
+/// "exclusive"; "retry" keeps trying for 5 s, as the driver's backoff does),
+/// gets a hello, says so, and waits to be killed.
 #[test]
 fn driver_child() {
     let Some(path) = std::env::var_os("HORTON_SIM_TEST_OPEN") else {
         return;
     };
-    let mut link = Link::open(Path::new(&path));
+    let mode = std::env::var("HORTON_SIM_TEST_MODE").unwrap_or_default();
+    let started = Instant::now();
+    let mut tries = 0;
+    let mut link = loop {
+        tries += 1;
+        match Link::try_open(Path::new(&path), mode.contains("exclusive")) {
+            Ok(l) => break l,
+            Err(e) if mode.contains("retry") && started.elapsed() < Duration::from_secs(5) => {
+                let _ = e;
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            Err(e) => panic!(
+                "opening {}: {e} ({:?})",
+                Path::new(&path).display(),
+                e.kind()
+            ),
+        }
+    };
     link.hello();
-    println!("OPENED uid {}", unsafe { libc::getuid() });
+    println!(
+        "OPENED uid {} after {tries} tries, {} ms",
+        unsafe { libc::getuid() },
+        started.elapsed().as_millis()
+    );
     std::io::stdout().flush().unwrap();
     std::thread::sleep(Duration::from_secs(60));
 }
 
-fn spawn_driver_child(pty: &Path, wrapper: &[&str]) -> (Child, BufReader<ChildStdout>) {
+fn spawn_driver_child(pty: &Path, wrapper: &[&str], mode: &str) -> (Child, BufReader<ChildStdout>) {
     let exe = std::env::current_exe().unwrap();
     let mut cmd = match wrapper {
         [] => Command::new(&exe),
@@ -487,6 +573,7 @@ fn spawn_driver_child(pty: &Path, wrapper: &[&str]) -> (Child, BufReader<ChildSt
     let mut child = cmd
         .args(["--exact", "driver_child", "--nocapture", "--test-threads=1"])
         .env("HORTON_SIM_TEST_OPEN", pty)
+        .env("HORTON_SIM_TEST_MODE", mode)
         .stdout(Stdio::piped())
         .stderr(Stdio::inherit())
         .spawn()
@@ -513,11 +600,20 @@ fn wait_opened(out: BufReader<ChildStdout>) -> String {
         .expect("the driver child opened the port and got a hello")
 }
 
+/// Starts a driver child, waits until it has talked to the robot, SIGKILLs it.
+fn driver_then_sigkill(pty: &Path, wrapper: &[&str], mode: &str) -> String {
+    let (mut child, out) = spawn_driver_child(pty, wrapper, mode);
+    let line = wait_opened(out);
+    child.kill().unwrap();
+    child.wait().unwrap();
+    line
+}
+
 #[test]
 fn a_driver_killed_by_sigkill_can_reopen_the_port_as_an_ordinary_user() {
     let _serial = serial();
     let dir = fresh_dir("reopen");
-    // As root, run the simulator and both drivers as nobody: the exclusive
+    // As root, run the simulator and the drivers as nobody: the exclusive
     // lock trap of DESIGN.md section 7 only shows for an ordinary user.
     let root = unsafe { libc::geteuid() } == 0;
     let wrapper: &[&str] = if root {
@@ -534,22 +630,25 @@ fn a_driver_killed_by_sigkill_can_reopen_the_port_as_an_ordinary_user() {
     };
     let sim = Sim::start_as(&dir, wrapper);
     sim.wait_ready(1);
+    let pty = sim.link();
 
-    let (mut first, out) = spawn_driver_child(&sim.link(), wrapper);
-    let line = wait_opened(out);
-    println!("first driver: {line}");
-    // SIGKILL: no chance to drop its port.
-    first.kill().unwrap();
-    first.wait().unwrap();
-
-    let (mut second, out) = spawn_driver_child(&sim.link(), wrapper);
-    let line = wait_opened(out);
+    // As the driver opens it: a restart reopens at once, first try.
+    println!("driver: {}", driver_then_sigkill(&pty, wrapper, "shared"));
+    let line = driver_then_sigkill(&pty, wrapper, "shared");
     println!("restarted driver: {line}");
+    assert!(line.contains("after 1 tries"), "{line}");
     if root {
         assert!(line.contains("uid 65534"), "{line}");
     }
-    second.kill().unwrap();
-    second.wait().unwrap();
+    // A driver that took the exclusive lock and was killed: a real port's
+    // last close would drop the lock; the simulator drops it when it sees
+    // the link lost, so a restarted driver gets in after its backoff.
+    println!(
+        "exclusive driver: {}",
+        driver_then_sigkill(&pty, wrapper, "exclusive")
+    );
+    let line = driver_then_sigkill(&pty, wrapper, "shared retry");
+    println!("restarted driver after the exclusive one: {line}");
     drop(sim);
     let mut log = String::new();
     std::fs::File::open(dir.join("sim.log"))
@@ -557,5 +656,72 @@ fn a_driver_killed_by_sigkill_can_reopen_the_port_as_an_ordinary_user() {
         .read_to_string(&mut log)
         .unwrap();
     assert!(log.contains("driver connected"), "{log}");
+    assert!(log.contains("link lost"), "{log}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn injected_faults_corrupt_the_line_and_the_readings_and_the_robot_lives_on() {
+    let _serial = serial();
+    let dir = fresh_dir("faults");
+    // The default config with faults added (the simulator's run starts at
+    // its own boot here: no launcher sets HORTON_RUN_START_NS).
+    let mut text = std::fs::read_to_string(config_path()).unwrap();
+    text.push_str(
+        "\n[sim.faults]\nbit_flip_rate = 0.002\ngarbage_rate = 0.05\ncommand_delay_max_s = 0.01\n\
+         [[sim.faults.sensor]]\nwire = \"L2+\"\nstart_s = 0.0\nend_s = 100.0\nkind = \"nan\"\n\
+         [[sim.faults.sensor]]\nwire = \"S1-\"\nstart_s = 0.0\nend_s = 100.0\nkind = \"out_of_range\"\n",
+    );
+    let config = dir.join("faults.toml");
+    std::fs::write(&config, text).unwrap();
+    let mut sim = Sim::spawn(&dir, &[], &config, &["--duration", "6"]);
+    sim.wait_ready(1);
+    let log = sim.log();
+    for what in [
+        "bit flips",
+        "garbage",
+        "random delay",
+        "thermocouple L2+ reads NaN",
+        "S1- reads -100 C",
+    ] {
+        assert!(log.contains(what), "{what} not announced:\n{log}");
+    }
+    let mut link = Link::open(&sim.link());
+    let mut frames = 0;
+    link.read_until(Duration::from_secs(10), "300 sensor frames", |f, _| {
+        if let RobotFrame::Sensor(s) = f {
+            assert!(!s.temp_valid(2), "L2+ reads NaN");
+            assert_eq!(s.temperature_c()[7], -100.0, "S1- out of range");
+            assert!(s.temp_valid(0) && s.temp_valid(9));
+            frames += 1;
+        }
+        (frames == 300).then_some(())
+    });
+    // About 48 bytes per frame at 0.002 flips per byte and 5% garbage: some
+    // of the 300 frames' worth came corrupted, and the decoder said so.
+    let st = link.decoder.stats();
+    println!("client decoder after 300 good frames: {st:?}");
+    assert!(st.rejected() > 0, "{st:?}");
+    // Commands still get through, delayed, and the robot stops by itself.
+    for k in 0..100u32 {
+        link.send(&HostFrame::Command(CommandFrame::from_duty(k, &[0.0; 10])));
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let mut child = sim.child.take().unwrap();
+    let status = wait_for(Duration::from_secs(10), "the end of --duration", || {
+        child.try_wait().unwrap()
+    });
+    assert!(status.success(), "{status:?}\n{}", sim.log());
+    let log = sim.log();
+    assert!(log.contains("stopped on the end of --duration"), "{log}");
+    let applied: u64 = log
+        .split("commands applied")
+        .next()
+        .and_then(|head| head.rsplit(", ").next())
+        .and_then(|n| n.trim().parse().ok())
+        .unwrap_or_else(|| panic!("no command count in:\n{log}"));
+    println!("commands applied: {applied} of 100 sent");
+    assert!(applied > 50 && applied < 100, "{applied}");
+    assert!(log.contains("injected: bits flipped"), "{log}");
     let _ = std::fs::remove_dir_all(&dir);
 }

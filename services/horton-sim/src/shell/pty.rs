@@ -14,7 +14,7 @@ use serialport::{SerialPort, TTYPort};
 
 pub struct Pty {
     master: TTYPort,
-    // Held only so that the master never sees a hang-up; never read.
+    // Held so that the master never sees a hang-up; never read.
     _slave: TTYPort,
     slave_path: PathBuf,
     link: PathBuf,
@@ -123,6 +123,19 @@ impl Pty {
             }
         }
         done
+    }
+
+    /// Clears the exclusive flag (TIOCEXCL) a driver may have set. On a real
+    /// port the last close clears it; here the simulator keeps the tty open,
+    /// so a driver that set it and was killed would keep an ordinary user's
+    /// restarted driver out (EBUSY; DESIGN.md section 7). Called when the
+    /// link is lost, i.e. when a real port would have been closed.
+    pub fn release_exclusive(&self) -> io::Result<()> {
+        // SAFETY: an argument-less ioctl on a descriptor we own.
+        if unsafe { libc::ioctl(self._slave.as_raw_fd(), libc::TIOCNXCL) } < 0 {
+            return Err(io::Error::last_os_error());
+        }
+        Ok(())
     }
 
     /// Removes the symlink if it still points at our slave (a newer
