@@ -61,16 +61,26 @@ fn zero_and_resume(rows: &[TruthRow], t_ns: u64) -> (u64, Option<u64>) {
     (zero.mono_ns - t_ns, resume)
 }
 
-#[test]
-fn supervisor_sigkill_zeroes_the_robot_and_restarts() {
-    let _serial = serial();
-    let (up, ns) = start_driven("sup_kill");
-    let t_kill = kill_service(&ns, "supervisor", libc::SIGKILL);
+/// What a SIGKILL of one service did to the robot.
+struct KillOutcome {
+    up: Up,
+    rows: Vec<TruthRow>,
+    /// From the kill to the first all-zero ground-truth row.
+    zero_ns: u64,
+    /// From the kill to the first non-zero row after that, if control resumed.
+    resume_ns: Option<u64>,
+}
+
+/// Drives the robot, SIGKILLs `service`, waits for the launcher's first
+/// restart of it and two seconds of ground truth after the kill.
+fn sigkill_and_watch(name: &str, service: &str) -> KillOutcome {
+    let (up, ns) = start_driven(name);
+    let t_kill = kill_service(&ns, service, libc::SIGKILL);
     wait_until(
         Duration::from_secs(10),
-        "the launcher to restart the supervisor",
+        &format!("the launcher to restart the {service}"),
         || {
-            service_status(&ns, "supervisor")
+            service_status(&ns, service)
                 .is_some_and(|(_, restarts, state)| restarts == 1 && state == "running")
         },
     );
@@ -83,10 +93,27 @@ fn supervisor_sigkill_zeroes_the_robot_and_restarts() {
     let rows = up.truth();
     let (zero_ns, resume_ns) = zero_and_resume(&rows, t_kill);
     println!(
-        "supervisor SIGKILL: robot at zero after {:.1} ms, control resumed after {:?} ms",
+        "{service} SIGKILL: robot at zero after {:.1} ms, control resumed after {:?} ms",
         zero_ns as f64 / 1e6,
         resume_ns.map(|n| n as f64 / 1e6)
     );
+    KillOutcome {
+        up,
+        rows,
+        zero_ns,
+        resume_ns,
+    }
+}
+
+#[test]
+fn supervisor_sigkill_zeroes_the_robot_and_restarts() {
+    let _serial = serial();
+    let KillOutcome {
+        up,
+        rows,
+        zero_ns,
+        resume_ns,
+    } = sigkill_and_watch("sup_kill", "supervisor");
     assert!(
         zero_ns <= HOLD_NS + PERIOD_NS + ROW_NS,
         "zero after {zero_ns} ns > hold_s + one period"
@@ -107,29 +134,12 @@ fn supervisor_sigkill_zeroes_the_robot_and_restarts() {
 #[test]
 fn controller_sigkill_zeroes_through_the_supervisor_and_restarts() {
     let _serial = serial();
-    let (up, ns) = start_driven("ctl_kill");
-    let t_kill = kill_service(&ns, "controller", libc::SIGKILL);
-    wait_until(
-        Duration::from_secs(10),
-        "the launcher to restart the controller (on-failure)",
-        || {
-            service_status(&ns, "controller")
-                .is_some_and(|(_, restarts, state)| restarts == 1 && state == "running")
-        },
-    );
-    let log_dir = up.log_dir();
-    wait_until(
-        Duration::from_secs(10),
-        "ground truth past the restart",
-        || last_truth(&log_dir).is_some_and(|r| r.mono_ns > t_kill + 2_000_000_000),
-    );
-    let rows = up.truth();
-    let (zero_ns, resume_ns) = zero_and_resume(&rows, t_kill);
-    println!(
-        "controller SIGKILL: robot at zero after {:.1} ms, control resumed after {:?} ms",
-        zero_ns as f64 / 1e6,
-        resume_ns.map(|n| n as f64 / 1e6)
-    );
+    let KillOutcome {
+        up,
+        zero_ns,
+        resume_ns,
+        ..
+    } = sigkill_and_watch("ctl_kill", "controller");
     // The supervisor answers the next sample with zeros after its 5 ms wait.
     assert!(
         zero_ns <= HOLD_NS + PERIOD_NS + ROW_NS,

@@ -17,8 +17,6 @@ pub use settings::{TopicSettings, settings_for};
 pub use topic::{BusPublisher, BusSubscriber, TopicHandle, TopicSample};
 pub use wait::{Waiter, Wake, WakeFd};
 
-use horton_msgs::Topic;
-use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
 
 /// The iceoryx2 service flavour the stack uses: inter-process.
@@ -95,16 +93,6 @@ impl Bus {
         all.driver_stats.check_settings()?;
         Ok(all)
     }
-
-    /// Cleans the resources of nodes that died (SIGKILL) in this machine.
-    pub fn cleanup_dead_nodes(&self) {
-        let _ = self.node.try_cleanup_dead_nodes();
-    }
-
-    /// Names of the live nodes in this namespace (e.g. for `horton ps`).
-    pub fn live_nodes(&self) -> Vec<String> {
-        list_nodes(&self.namespace, false)
-    }
 }
 
 /// Handles to all four topics of a namespace.
@@ -114,34 +102,4 @@ pub struct AllTopics {
     pub pose_cmd: TopicHandle<horton_msgs::PoseCommand>,
     pub safe_cmd: TopicHandle<horton_msgs::SafeCommand>,
     pub driver_stats: TopicHandle<horton_msgs::DriverStats>,
-}
-
-/// Node names (`process@namespace`) of the nodes in `namespace`; with
-/// `dead`, those whose process died without cleaning up.
-pub fn list_nodes(namespace: &str, dead: bool) -> Vec<String> {
-    quiet_iceoryx_logging();
-    let suffix = format!("@{namespace}");
-    let mut names = Vec::new();
-    let _ = Node::<Service>::list(Config::global_config(), |state| {
-        let (is_dead, name) = match &state {
-            NodeState::Alive(view) => {
-                (false, view.details().as_ref().map(|d| d.name().to_string()))
-            }
-            NodeState::Dead(view) => (true, view.details().as_ref().map(|d| d.name().to_string())),
-            _ => (false, None),
-        };
-        if let Some(name) = name
-            && is_dead == dead
-            && name.ends_with(&suffix)
-        {
-            names.push(name);
-        }
-        CallbackProgression::Continue
-    });
-    names
-}
-
-/// The service names of the topic in `ns`, as iceoryx2 sees them.
-pub fn service_name(topic: Topic, ns: &str) -> String {
-    topic.service_name(ns)
 }

@@ -108,6 +108,20 @@ impl<T: TopicSample> TopicHandle<T> {
         Ok(())
     }
 
+    /// Refuses a topic that allows more than one publisher. `open` accepts a
+    /// service whose limits are "at least" what was asked, so the driver and
+    /// the supervisor check that `safe_cmd` really has a single writer.
+    pub fn require_single_publisher(&self) -> Result<(), BusError> {
+        match self.max_publishers() {
+            1 => Ok(()),
+            n => Err(BusError::new(format!(
+                "{} allows {n} publishers but must allow exactly one (the supervisor); \
+                 another program created it with other settings",
+                self.name
+            ))),
+        }
+    }
+
     /// How many publishers are attached right now.
     pub fn publisher_count(&self) -> usize {
         self.pubsub.dynamic_config().number_of_publishers()

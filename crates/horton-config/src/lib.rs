@@ -59,6 +59,28 @@ pub fn parse(text: &str, file: &Path) -> Result<Config, ConfigError> {
     Ok(config)
 }
 
+/// What a service starts from: its config, where it came from, and the
+/// namespace to join.
+#[derive(Debug, Clone)]
+pub struct ServiceConfig {
+    pub path: PathBuf,
+    pub config: Config,
+    pub namespace: String,
+}
+
+/// Loads the config a service was given (`--config`, else `$HORTON_CONFIG`,
+/// else the default) and resolves its namespace (`$HORTON_NS`, else the config's).
+pub fn load_for_service(cli: Option<&Path>) -> Result<ServiceConfig, ConfigError> {
+    let path = resolve_path(cli);
+    let config = load(&path)?;
+    let namespace = resolve_namespace(&config);
+    Ok(ServiceConfig {
+        path,
+        config,
+        namespace,
+    })
+}
+
 /// Where a config comes from: `--config`, else `$HORTON_CONFIG`, else the default.
 pub fn resolve_path(cli: Option<&Path>) -> PathBuf {
     if let Some(p) = cli {

@@ -1,8 +1,12 @@
 //! One wire's first-order thermal model `T(k+1) = a1 T(k) + a2 u(k) + a3`,
 //! fitted at step `dt_s`, and its exact rediscretization to another step.
 //!
-//! The same model as horton-safety's `ThermalModel` (DESIGN.md section 4);
-//! [`WireThermal::from_parts`] is the conversion point.
+//! The plant's view of horton-safety's `ThermalModel` (DESIGN.md section 4):
+//! the model math (construction, step, rediscretization) is the safety
+//! crate's; this type adds the plant's validity check and equilibria as plain
+//! numbers for a model known to be valid.
+
+use horton_safety::ThermalModel;
 
 /// `T(k+1) = a1 T(k) + a2 u(k) + a3` over a held duty `u` for `dt_s`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -22,12 +26,16 @@ impl WireThermal {
     /// The model with time constant `tau_s`, unpowered equilibrium
     /// `ambient_c` and full-duty equilibrium `full_duty_c`, at step `dt_s`.
     pub fn from_physical(tau_s: f64, ambient_c: f64, full_duty_c: f64, dt_s: f64) -> Self {
-        let a1 = (-dt_s / tau_s).exp();
-        Self {
-            a1,
-            a2: (full_duty_c - ambient_c) * (1.0 - a1),
-            a3: ambient_c * (1.0 - a1),
-            dt_s,
+        ThermalModel::from_physical(tau_s, ambient_c, full_duty_c, dt_s).into()
+    }
+
+    /// The safety crate's model with these parameters.
+    pub const fn model(&self) -> ThermalModel {
+        ThermalModel {
+            a1: self.a1,
+            a2: self.a2,
+            a3: self.a3,
+            dt_s: self.dt_s,
         }
     }
 
@@ -44,19 +52,12 @@ impl WireThermal {
     /// The same system over a step `h_s`, exact for a held input:
     /// `a1' = a1^(h/dt)`, `a2' = a2 (1 - a1')/(1 - a1)`, `a3'` likewise.
     pub fn rediscretize(&self, h_s: f64) -> Self {
-        let a1h = self.a1.powf(h_s / self.dt_s);
-        let scale = (1.0 - a1h) / (1.0 - self.a1);
-        Self {
-            a1: a1h,
-            a2: self.a2 * scale,
-            a3: self.a3 * scale,
-            dt_s: h_s,
-        }
+        self.model().rediscretize(h_s).into()
     }
 
     /// One step of `dt_s` under duty `u`.
     pub fn step(&self, t_c: f64, u: f64) -> f64 {
-        self.a1 * t_c + self.a2 * u + self.a3
+        self.model().step(t_c, u)
     }
 
     /// The temperature a held duty `u` settles at.
@@ -77,6 +78,12 @@ impl WireThermal {
     /// Time constant `-dt / ln(a1)` (0 for `a1 = 0`).
     pub fn tau_s(&self) -> f64 {
         -self.dt_s / self.a1.ln()
+    }
+}
+
+impl From<ThermalModel> for WireThermal {
+    fn from(m: ThermalModel) -> Self {
+        Self::from_parts(m.a1, m.a2, m.a3, m.dt_s)
     }
 }
 

@@ -38,7 +38,7 @@ fn reachable_bends_at_t_max() {
 /// The supervisor's bound for one wire (DESIGN.md section 4), with the
 /// model rediscretized to the longest hold `h`.
 fn u_max(m: &WireThermal, gamma: f64, t_c: f64) -> f64 {
-    (T_MAX_C - m.a3 - m.a1 * ((1.0 - gamma) * T_MAX_C + gamma * t_c)) / m.a2
+    horton_safety::u_max(&m.model(), T_MAX_C, gamma, t_c)
 }
 
 struct Outcome {

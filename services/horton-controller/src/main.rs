@@ -30,9 +30,11 @@ fn main() -> ExitCode {
 }
 
 fn run(args: Args) -> Result<(), String> {
-    let path = horton_config::resolve_path(args.config.as_deref());
-    let config = horton_config::load(&path).map_err(|e| e.to_string())?;
-    let ns = horton_config::resolve_namespace(&config);
+    let horton_config::ServiceConfig {
+        config,
+        namespace: ns,
+        ..
+    } = horton_config::load_for_service(args.config.as_deref()).map_err(|e| e.to_string())?;
     let mut controller = PoseController::new(
         config.piaw_gains(),
         config.robot.period_s(),

@@ -56,27 +56,23 @@ struct State {
 }
 
 fn run(args: Args) -> Result<(), (u8, String)> {
-    let path = horton_config::resolve_path(args.config.as_deref());
-    let config = horton_config::load(&path).map_err(|e| (EXIT_REFUSED, e.to_string()))?;
+    let horton_config::ServiceConfig {
+        config,
+        namespace: ns,
+        ..
+    } = horton_config::load_for_service(args.config.as_deref())
+        .map_err(|e| (EXIT_REFUSED, e.to_string()))?;
     let port_path = args
         .port
         .clone()
         .unwrap_or_else(|| config.robot.port.clone());
-    let ns = horton_config::resolve_namespace(&config);
     let bus_err = |e: horton_bus::BusError| (3, e.to_string());
     let bus = Bus::join("horton-driver", &ns).map_err(bus_err)?;
     let safe_topic = bus.topic::<SafeCommand>().map_err(bus_err)?;
     // The supervisor must be the only source of what reaches the hardware.
-    if safe_topic.max_publishers() != 1 {
-        return Err((
-            EXIT_REFUSED,
-            format!(
-                "{} allows {} publishers; the driver only takes commands from a service with exactly one (the supervisor)",
-                safe_topic.name(),
-                safe_topic.max_publishers()
-            ),
-        ));
-    }
+    safe_topic
+        .require_single_publisher()
+        .map_err(|e| (EXIT_REFUSED, e.to_string()))?;
     let ports = Ports {
         sensor: bus.publisher::<SensorSample>().map_err(bus_err)?,
         stats: bus.publisher::<DriverStats>().map_err(bus_err)?,
@@ -240,6 +236,7 @@ fn connected(
     let mut clock = McuClock::new();
     let mut buf = [0u8; 1024];
     let mut scratch = Vec::with_capacity(64);
+    let mut frames = Vec::with_capacity(8);
     let mut cmd_seq: u32 = 0;
     let mut last_write_ns = monotonic_ns();
     let mut next_stats_ns = last_write_ns + 1_000_000_000;
@@ -252,13 +249,13 @@ fn connected(
         }
 
         // Robot -> bus.
-        let mut frames = Vec::new();
+        frames.clear();
         if let Err(why) = link::read_available(port, &mut buf, |bytes| {
             decoder.feed(bytes, |f| frames.push(f))
         }) {
             return Ok(Ended::LinkLost(why));
         }
-        for frame in frames {
+        for frame in frames.drain(..) {
             match frame {
                 RobotFrame::Sensor(f) => {
                     let decode_ns = monotonic_ns();

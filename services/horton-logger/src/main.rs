@@ -88,9 +88,11 @@ impl Recorder {
 }
 
 fn run(args: Args) -> Result<(), String> {
-    let config_path = horton_config::resolve_path(args.config.as_deref());
-    let config = horton_config::load(&config_path).map_err(|e| e.to_string())?;
-    let ns = horton_config::resolve_namespace(&config);
+    let horton_config::ServiceConfig {
+        config,
+        namespace: ns,
+        ..
+    } = horton_config::load_for_service(args.config.as_deref()).map_err(|e| e.to_string())?;
     let log_dir = args
         .log_dir
         .or_else(|| {

@@ -35,8 +35,12 @@ fn main() -> ExitCode {
 }
 
 fn run(args: Args) -> Result<(), (u8, String)> {
-    let path = horton_config::resolve_path(args.config.as_deref());
-    let config = horton_config::load(&path).map_err(|e| (EXIT_REFUSED, e.to_string()))?;
+    let horton_config::ServiceConfig {
+        path,
+        config,
+        namespace: ns,
+    } = horton_config::load_for_service(args.config.as_deref())
+        .map_err(|e| (EXIT_REFUSED, e.to_string()))?;
     let mut supervisor = Supervisor::new(
         config.thermal_models(),
         config.supervisor_limits(),
@@ -53,21 +57,13 @@ fn run(args: Args) -> Result<(), (u8, String)> {
         )
     })?;
 
-    let ns = horton_config::resolve_namespace(&config);
     let bus_err = |e: horton_bus::BusError| (3, e.to_string());
     let bus = Bus::join("horton-supervisor", &ns).map_err(bus_err)?;
     let safe_topic = bus.topic::<SafeCommand>().map_err(bus_err)?;
     // Only one gate may feed the driver: refuse a safe_cmd that allows more.
-    if safe_topic.max_publishers() != 1 {
-        return Err((
-            EXIT_REFUSED,
-            format!(
-                "{} allows {} publishers; the supervisor must be its only one. Another program created it with other settings",
-                safe_topic.name(),
-                safe_topic.max_publishers()
-            ),
-        ));
-    }
+    safe_topic
+        .require_single_publisher()
+        .map_err(|e| (EXIT_REFUSED, e.to_string()))?;
     let safe_pub = safe_topic.publisher().map_err(bus_err)?;
     let sensor_sub = bus.subscriber::<SensorSample>(16).map_err(bus_err)?;
     let pose_sub = bus.subscriber::<PoseCommand>(16).map_err(bus_err)?;

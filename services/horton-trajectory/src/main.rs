@@ -31,10 +31,12 @@ fn main() -> ExitCode {
 }
 
 fn run(args: Args) -> Result<(), String> {
-    let path = horton_config::resolve_path(args.config.as_deref());
-    let config = horton_config::load(&path).map_err(|e| e.to_string())?;
+    let horton_config::ServiceConfig {
+        config,
+        namespace: ns,
+        ..
+    } = horton_config::load_for_service(args.config.as_deref()).map_err(|e| e.to_string())?;
     let trajectory = config.trajectory()?;
-    let ns = horton_config::resolve_namespace(&config);
     let e = |e: horton_bus::BusError| e.to_string();
     let bus = Bus::join("horton-trajectory", &ns).map_err(e)?;
     let publisher = bus.publisher::<Setpoint>().map_err(e)?;

@@ -8,9 +8,9 @@ pub fn namespace(ns: Option<String>, config: Option<&std::path::Path>) -> Result
     if let Some(ns) = ns {
         return Ok(ns);
     }
-    let path = horton_config::resolve_path(config);
-    let config = horton_config::load(&path).map_err(|e| e.to_string())?;
-    Ok(horton_config::resolve_namespace(&config))
+    Ok(horton_config::load_for_service(config)
+        .map_err(|e| e.to_string())?
+        .namespace)
 }
 
 pub fn ps(ns: &str) -> Result<(), String> {

@@ -26,7 +26,6 @@ impl GapCounter {
 #[derive(Debug, Default)]
 pub struct Window {
     pub sensor_samples: u64,
-    pub safe_cmds: u64,
     pub limited: u32,
     pub faults: u32,
     pub max_temp_c: f32,
@@ -75,7 +74,6 @@ impl Status {
     }
 
     pub fn on_safe_cmd(&mut self, c: &SafeCommand) {
-        self.window.safe_cmds += 1;
         self.total_safe_cmds += 1;
         self.safe_cmd_gaps.observe(c.seq);
         self.window.limited |= c.limited;
