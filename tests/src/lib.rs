@@ -50,10 +50,28 @@ pub fn bin_dir() -> PathBuf {
         .clone()
 }
 
-/// Holds the one-at-a-time lock for tests that judge timing.
-pub fn serial() -> MutexGuard<'static, ()> {
+/// The one-at-a-time lock for tests that judge timing: a mutex within this
+/// test binary and an flock on a file shared by every test process on the
+/// machine (two developers' or two test binaries' runs never overlap).
+pub struct Serial {
+    _file: std::fs::File,
+    _guard: MutexGuard<'static, ()>,
+}
+
+pub fn serial() -> Serial {
     static LOCK: Mutex<()> = Mutex::new(());
-    LOCK.lock().unwrap_or_else(|e| e.into_inner())
+    let guard = LOCK.lock().unwrap_or_else(|e| e.into_inner());
+    let path = std::env::temp_dir().join("horton-system-tests.lock");
+    let file = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&path)
+        .unwrap_or_else(|e| panic!("cannot open {}: {e}", path.display()));
+    use std::os::fd::AsRawFd;
+    // SAFETY: flock on a descriptor we own; released when the file closes.
+    let rc = unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX) };
+    assert_eq!(rc, 0, "flock {}", path.display());
+    Serial { _file: file, _guard: guard }
 }
 
 /// A fresh directory under target/system-tests for one run.
