@@ -16,3 +16,24 @@ test:
 check:
     cargo fmt --all -- --check
     cargo clippy --workspace --all-targets -- -D warnings
+
+# Operate a running stack from a second terminal.
+ps *ARGS:
+    cargo run --release -q -p horton -- ps {{ARGS}}
+
+# Fault injection by hand, e.g. `just kill supervisor --signal STOP`.
+kill SERVICE *ARGS:
+    cargo run --release -q -p horton -- kill {{SERVICE}} {{ARGS}}
+
+# Swap the pose controller, e.g. `just swap python3 python/horton_controller.py`.
+swap +CMD:
+    cargo run --release -q -p horton -- swap controller -- {{CMD}}
+
+arm:
+    cargo run --release -q -p horton -- arm
+
+disarm:
+    cargo run --release -q -p horton -- disarm
+
+estop:
+    cargo run --release -q -p horton -- estop

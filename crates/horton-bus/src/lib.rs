@@ -85,12 +85,14 @@ impl Bus {
             pose_cmd: self.topic()?,
             safe_cmd: self.topic()?,
             driver_stats: self.topic()?,
+            arm_state: self.topic()?,
         };
         all.sensor.check_settings()?;
         all.setpoint.check_settings()?;
         all.pose_cmd.check_settings()?;
         all.safe_cmd.check_settings()?;
         all.driver_stats.check_settings()?;
+        all.arm_state.check_settings()?;
         Ok(all)
     }
 }
@@ -102,4 +104,5 @@ pub struct AllTopics {
     pub pose_cmd: TopicHandle<horton_msgs::PoseCommand>,
     pub safe_cmd: TopicHandle<horton_msgs::SafeCommand>,
     pub driver_stats: TopicHandle<horton_msgs::DriverStats>,
+    pub arm_state: TopicHandle<horton_msgs::ArmState>,
 }

@@ -2,7 +2,7 @@
 //! name that wakes its subscribers.
 
 use crate::{BusError, Service, TopicSettings, settings_for};
-use horton_msgs::{DriverStats, PoseCommand, SafeCommand, SensorSample, Setpoint, Topic};
+use horton_msgs::{ArmState, DriverStats, PoseCommand, SafeCommand, SensorSample, Setpoint, Topic};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
@@ -30,6 +30,9 @@ impl TopicSample for SafeCommand {
 }
 impl TopicSample for DriverStats {
     const TOPIC: Topic = Topic::DriverStats;
+}
+impl TopicSample for ArmState {
+    const TOPIC: Topic = Topic::ArmState;
 }
 
 /// An open topic: keeps both services alive while held.

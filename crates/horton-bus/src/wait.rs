@@ -6,6 +6,7 @@ use iceoryx2::prelude::*;
 use iceoryx2::waitset::{WaitSet, WaitSetGuard, WaitSetRunResult};
 use iceoryx2_bb_posix::file_descriptor::{FileDescriptor, FileDescriptorBased};
 use iceoryx2_bb_posix::file_descriptor_set::SynchronousMultiplexing;
+use iceoryx2_bb_posix::signal::SignalHandler;
 use std::time::Duration;
 
 /// Why a wait returned.
@@ -103,7 +104,11 @@ impl Waiter {
             .wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, timeout)
             .map_err(|e| BusError::new(format!("WaitSet failed: {e:?}")))?;
         Ok(match result {
-            WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt => Wake::Stop,
+            WaitSetRunResult::TerminationRequest => Wake::Stop,
+            // `Interrupt` is any EINTR, e.g. the SIGCONT that ends a SIGSTOP
+            // (signal(7)): only SIGINT or SIGTERM mean stop; anything else is
+            // a spurious wake-up.
+            WaitSetRunResult::Interrupt if SignalHandler::termination_requested() => Wake::Stop,
             _ => Wake::Ready,
         })
     }

@@ -94,6 +94,7 @@ fn shape(topic: Topic) -> Sample {
             faults: 0,
         }),
         Topic::DriverStats => Sample::DriverStats(DriverStats::default()),
+        Topic::ArmState => unreachable!("arm_state is not a recorded topic"),
     }
 }
 

@@ -20,6 +20,8 @@ pub const fn topic_index(topic: Topic) -> usize {
         Topic::PoseCmd => 2,
         Topic::SafeCmd => 3,
         Topic::DriverStats => 4,
+        // Not recorded: disarm and e-stop show in safe_cmd's fault bits.
+        Topic::ArmState => panic!("arm_state is not a recorded topic"),
     }
 }
 

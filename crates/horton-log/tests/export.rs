@@ -37,6 +37,7 @@ fn log_with_counts() -> Vec<u8> {
                 Topic::PoseCmd => c,
                 Topic::SafeCmd => d,
                 Topic::DriverStats => e,
+                Topic::ArmState => unreachable!("not a recorded topic"),
             });
         }
     }

@@ -156,6 +156,25 @@ pub struct DriverStats {
     pub _pad: u32,
 }
 
+/// Whether the supervisor may let duties through, published by the launcher
+/// on `<ns>/arm_state` every tick and on every change (`horton arm`,
+/// `horton disarm`, `horton estop`). Internal to the stack.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(
+    feature = "iceoryx2",
+    derive(ZeroCopySend),
+    type_name("horton.ArmState.v1")
+)]
+#[repr(C)]
+pub struct ArmState {
+    pub seq: u64,
+    pub stamp_ns: u64,
+    /// 1: armed, duties pass through the gate; 0: disarmed, all zeros.
+    pub armed: u32,
+    /// 1: emergency stop latched (implies disarmed until armed again).
+    pub estop: u32,
+}
+
 /// The type names of the four samples, as iceoryx2 sees them. Kept beside the
 /// attributes above; a test checks that they agree.
 pub mod type_names {
@@ -164,6 +183,7 @@ pub mod type_names {
     pub const POSE_COMMAND: &str = "horton.PoseCommand.v1";
     pub const SAFE_COMMAND: &str = "horton.SafeCommand.v1";
     pub const DRIVER_STATS: &str = "horton.DriverStats.v1";
+    pub const ARM_STATE: &str = "horton.ArmState.v1";
 }
 
 const _: () = {
@@ -312,6 +332,7 @@ mod tests {
             assert_eq!(PoseCommand::type_name(), type_names::POSE_COMMAND);
             assert_eq!(SafeCommand::type_name(), type_names::SAFE_COMMAND);
             assert_eq!(DriverStats::type_name(), type_names::DRIVER_STATS);
+            assert_eq!(ArmState::type_name(), type_names::ARM_STATE);
         }
     }
 }

@@ -13,6 +13,8 @@ pub enum Topic {
     /// Internal: the driver's loop statistics, once per second (not part of
     /// the four-sample contract).
     DriverStats,
+    /// Internal: the launcher's arm / e-stop state for the supervisor.
+    ArmState,
 }
 
 impl Topic {
@@ -32,6 +34,7 @@ impl Topic {
             Topic::PoseCmd => "pose_cmd",
             Topic::SafeCmd => "safe_cmd",
             Topic::DriverStats => "driver_stats",
+            Topic::ArmState => "arm_state",
         }
     }
 

@@ -228,6 +228,7 @@ impl Publishers {
                 window_cycles: 100,
                 ..DriverStats::default()
             }),
+            Topic::ArmState => unreachable!("not a recorded topic"),
         }
         .unwrap();
     }

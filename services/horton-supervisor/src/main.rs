@@ -6,7 +6,7 @@ mod pairing;
 
 use clap::Parser;
 use horton_bus::{Bus, Waiter, Wake, monotonic_ns};
-use horton_msgs::{PoseCommand, SafeCommand, SensorSample};
+use horton_msgs::{ArmState, PoseCommand, SafeCommand, SensorSample};
 use horton_safety::Supervisor;
 use pairing::Pairing;
 use std::path::PathBuf;
@@ -31,6 +31,27 @@ fn main() -> ExitCode {
             eprintln!("horton-supervisor: {message}");
             ExitCode::from(code)
         }
+    }
+}
+
+/// Follows the launcher's arm state; says so when it changes.
+fn apply_arm_state(supervisor: &mut Supervisor, state: ArmState) {
+    let before = (supervisor.is_armed(), supervisor.is_estopped());
+    if state.estop != 0 {
+        supervisor.estop();
+    } else if state.armed != 0 {
+        supervisor.arm();
+    } else {
+        supervisor.disarm();
+    }
+    let after = (supervisor.is_armed(), supervisor.is_estopped());
+    if after != before {
+        let word = match after {
+            (_, true) => "E-STOP (latched until armed)",
+            (true, false) => "armed",
+            (false, false) => "disarmed",
+        };
+        println!("horton-supervisor: {word}");
     }
 }
 
@@ -67,9 +88,18 @@ fn run(args: Args) -> Result<(), (u8, String)> {
     let safe_pub = safe_topic.publisher().map_err(bus_err)?;
     let sensor_sub = bus.subscriber::<SensorSample>(16).map_err(bus_err)?;
     let pose_sub = bus.subscriber::<PoseCommand>(16).map_err(bus_err)?;
+    // Under a launcher, arming is the launcher's: it publishes the state every
+    // tick. A (re)started supervisor stays disarmed until it hears it, so an
+    // e-stop survives a supervisor restart. Alone, the config decides.
+    let arm_topic = bus.topic::<ArmState>().map_err(bus_err)?;
+    let arm_sub = arm_topic.subscriber(4).map_err(bus_err)?;
+    if arm_topic.publisher_count() > 0 {
+        supervisor.disarm();
+    }
     let waiter = Waiter::new().map_err(bus_err)?;
     let _a = waiter.attach(&sensor_sub).map_err(bus_err)?;
     let _b = waiter.attach(&pose_sub).map_err(bus_err)?;
+    let _c = waiter.attach(&arm_sub).map_err(bus_err)?;
 
     let wait_ns = (config.supervisor.pose_cmd_wait_s * 1e9) as u64;
     let mut pairing = Pairing::new(wait_ns);
@@ -94,6 +124,9 @@ fn run(args: Args) -> Result<(), (u8, String)> {
             .map_or(Duration::from_millis(100), Duration::from_nanos);
         if waiter.wait(timeout).map_err(bus_err)? == Wake::Stop {
             break;
+        }
+        if let Some(state) = arm_sub.latest().map_err(bus_err)? {
+            apply_arm_state(&mut supervisor, state);
         }
         sensor_sub
             .drain(|s| answers.extend(pairing.on_sensor(s, monotonic_ns())))

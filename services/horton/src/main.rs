@@ -69,6 +69,41 @@ enum Command {
         #[arg(long)]
         config: Option<PathBuf>,
     },
+    /// Let the supervisor pass the controller's duties (clears an e-stop).
+    Arm {
+        #[arg(long)]
+        ns: Option<String>,
+        #[arg(long)]
+        config: Option<PathBuf>,
+    },
+    /// The supervisor sends zeros whatever the controller asks, until `horton arm`.
+    Disarm {
+        #[arg(long)]
+        ns: Option<String>,
+        #[arg(long)]
+        config: Option<PathBuf>,
+    },
+    /// Emergency stop: every wire at zero at once, latched until `horton arm`
+    /// (also across a supervisor restart).
+    Estop {
+        #[arg(long)]
+        ns: Option<String>,
+        #[arg(long)]
+        config: Option<PathBuf>,
+    },
+    /// Stop the running pose controller and start CMD in its place:
+    /// `horton swap controller -- python3 python/horton_controller.py`.
+    Swap {
+        /// The service to replace (only `controller`).
+        service: String,
+        /// The command and its arguments.
+        #[arg(last = true, required = true, value_name = "CMD")]
+        argv: Vec<String>,
+        #[arg(long)]
+        ns: Option<String>,
+        #[arg(long)]
+        config: Option<PathBuf>,
+    },
     /// Work with a run's recording (`horton.hlog` in its log directory).
     Log {
         #[command(subcommand)]
@@ -124,11 +159,24 @@ fn main() -> ExitCode {
         } => report(
             ops::namespace(ns, config.as_deref()).and_then(|ns| ops::kill(&ns, &service, &signal)),
         ),
+        Command::Arm { ns, config } => control(ns, config, up::control::Request::Arm),
+        Command::Disarm { ns, config } => control(ns, config, up::control::Request::Disarm),
+        Command::Estop { ns, config } => control(ns, config, up::control::Request::Estop),
+        Command::Swap {
+            service,
+            argv,
+            ns,
+            config,
+        } => control(ns, config, up::control::Request::Swap { service, argv }),
         Command::Log {
             command: LogCommand::Export { out_dir, logfile },
         } => run_log_export(out_dir, logfile),
     };
     ExitCode::from(code as u8)
+}
+
+fn control(ns: Option<String>, config: Option<PathBuf>, request: up::control::Request) -> i32 {
+    report(ops::namespace(ns, config.as_deref()).and_then(|ns| ops::request(&ns, request)))
 }
 
 fn report(result: Result<(), String>) -> i32 {

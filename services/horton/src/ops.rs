@@ -1,6 +1,7 @@
 //! Operating a running stack from a second terminal: `horton ps`, `horton kill`.
 
 use crate::up::child::signal_name;
+use crate::up::control::{self, Request};
 use crate::up::state_file;
 
 /// The namespace a tool talks to: `--ns`, else `$HORTON_NS`, else the config's.
@@ -11,6 +12,17 @@ pub fn namespace(ns: Option<String>, config: Option<&std::path::Path>) -> Result
     Ok(horton_config::load_for_service(config)
         .map_err(|e| e.to_string())?
         .namespace)
+}
+
+/// Sends one request to the running launcher and prints its answer.
+pub fn request(ns: &str, request: Request) -> Result<(), String> {
+    let reply = control::send(ns, &request)?;
+    if reply.ok {
+        println!("{}", reply.message);
+        Ok(())
+    } else {
+        Err(reply.message)
+    }
 }
 
 pub fn ps(ns: &str) -> Result<(), String> {

@@ -2,14 +2,16 @@
 //! them, print a status line a second, and stop in the safe order.
 
 pub mod child;
+pub mod control;
 pub mod state_file;
 pub mod status;
 
 use crate::build_siblings::{bin_dir, ensure_built};
 use child::{ChildEnv, ServiceSpec, State, Supervised};
+use control::{ControlServer, Reply, Request};
 use horton_bus::{Bus, Waiter, Wake};
 use horton_config::Config;
-use horton_msgs::{DriverStats, SafeCommand, SensorSample};
+use horton_msgs::{ArmState, DriverStats, SafeCommand, SensorSample};
 use status::Status;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -184,6 +186,14 @@ pub fn run(args: UpArgs) -> i32 {
         Ok(c) => c,
         Err(code) => return code,
     };
+    let namespace = horton_config::resolve_namespace(&config);
+    if let Ok(running) = state_file::read(&namespace) {
+        eprintln!(
+            "horton: a horton up (pid {}) is already running in namespace {namespace}; stop it first or use another [bus] namespace",
+            running.launcher_pid
+        );
+        return EXIT_SERVICE_FAILED;
+    }
     if let Err(e) = ensure_built() {
         eprintln!("horton: {e}");
         return EXIT_SERVICE_FAILED;
@@ -197,7 +207,6 @@ pub fn run(args: UpArgs) -> i32 {
         return EXIT_SERVICE_FAILED;
     }
     let _ = std::fs::copy(&config_path, log_dir.join("config.toml"));
-    let namespace = horton_config::resolve_namespace(&config);
 
     // Create every service first, with the stack's settings, and hold them.
     let bus = match Bus::join("horton-launcher", &namespace) {
@@ -223,6 +232,25 @@ pub fn run(args: UpArgs) -> i32 {
     })();
     let (sensor_sub, safe_sub, stats_sub) = match subs {
         Ok(s) => s,
+        Err(e) => {
+            eprintln!("horton: {e}");
+            return EXIT_SERVICE_FAILED;
+        }
+    };
+    // The arm state is the launcher's, so that an e-stop outlives a supervisor restart.
+    let arm_pub = match topics.arm_state.publisher() {
+        Ok(p) => p,
+        Err(e) => {
+            eprintln!("horton: {e}");
+            return EXIT_SERVICE_FAILED;
+        }
+    };
+    let mut arm = ArmState {
+        armed: u32::from(config.supervisor.start_armed),
+        ..ArmState::default()
+    };
+    let control = match ControlServer::bind(&namespace) {
+        Ok(c) => c,
         Err(e) => {
             eprintln!("horton: {e}");
             return EXIT_SERVICE_FAILED;
@@ -300,6 +328,12 @@ pub fn run(args: UpArgs) -> i32 {
         let _ = sensor_sub.drain(|s: SensorSample| status.on_sensor(&s));
         let _ = safe_sub.drain(|c: SafeCommand| status.on_safe_cmd(&c));
         let _ = stats_sub.drain(|d: DriverStats| status.on_driver_stats(&d));
+        control.serve_pending(|request| handle_request(request, &mut arm, &mut services, &env));
+        arm.stamp_ns = horton_bus::monotonic_ns();
+        if let Err(e) = arm_pub.send(arm) {
+            eprintln!("horton: {e}");
+        }
+        arm.seq += 1;
 
         let now = Instant::now();
         let mut fatal = None;
@@ -336,12 +370,13 @@ pub fn run(args: UpArgs) -> i32 {
                 .map(|s| s.spec.name)
                 .collect();
             println!(
-                "{}",
+                "{} | {}",
                 status.line(
                     now.duration_since(start).as_secs_f64(),
                     Duration::from_secs(1),
                     &up.join(",")
-                )
+                ),
+                arm_word(&arm)
             );
             next_line += Duration::from_secs(1);
         }
@@ -384,6 +419,77 @@ fn write_state(services: &[Supervised], namespace: &str, log_dir: &Path, now: In
             "horton: cannot write {}: {e}",
             state_file::path(namespace).display()
         );
+    }
+}
+
+fn arm_word(arm: &ArmState) -> &'static str {
+    match (arm.armed, arm.estop) {
+        (_, 1..) => "E-STOP",
+        (1.., 0) => "armed",
+        _ => "disarmed",
+    }
+}
+
+/// One request from `horton arm|disarm|estop|swap`.
+fn handle_request(
+    request: Request,
+    arm: &mut ArmState,
+    services: &mut [Supervised],
+    env: &ChildEnv,
+) -> Reply {
+    match request {
+        Request::Arm => {
+            *arm = ArmState {
+                armed: 1,
+                estop: 0,
+                ..*arm
+            };
+            println!("horton: armed");
+            Reply::ok("armed")
+        }
+        Request::Disarm => {
+            arm.armed = 0;
+            println!("horton: disarmed");
+            Reply::ok("disarmed: the supervisor sends zeros until `horton arm`")
+        }
+        Request::Estop => {
+            *arm = ArmState {
+                armed: 0,
+                estop: 1,
+                ..*arm
+            };
+            println!("horton: E-STOP");
+            Reply::ok("e-stop: every wire at zero, latched until `horton arm`")
+        }
+        Request::Swap { service, argv } => {
+            if service != "controller" {
+                return Reply::err(format!("only the controller can be swapped, not {service}"));
+            }
+            let Some(program) = argv.first() else {
+                return Reply::err("swap needs a command: horton swap controller -- CMD [ARGS...]");
+            };
+            let Some(s) = services.iter_mut().find(|s| s.spec.name == "controller") else {
+                return Reply::err("this stack has no controller");
+            };
+            // The supervisor zeroes the robot while no controller answers.
+            s.stop(Duration::from_secs(3));
+            s.spec.program = PathBuf::from(program);
+            s.spec.args = argv[1..].to_vec();
+            match s.start(env) {
+                Ok(()) => {
+                    let line = format!(
+                        "controller swapped to `{}` (pid {})",
+                        argv.join(" "),
+                        s.pid().unwrap_or(0)
+                    );
+                    println!("horton: {line}");
+                    Reply::ok(line)
+                }
+                Err(e) => Reply::err(format!(
+                    "{e}; no controller is running (the supervisor keeps the robot at zero)"
+                )),
+            }
+        }
     }
 }
 
