@@ -71,7 +71,10 @@ pub fn serial() -> Serial {
     // SAFETY: flock on a descriptor we own; released when the file closes.
     let rc = unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX) };
     assert_eq!(rc, 0, "flock {}", path.display());
-    Serial { _file: file, _guard: guard }
+    Serial {
+        _file: file,
+        _guard: guard,
+    }
 }
 
 /// A fresh directory under target/system-tests for one run.
