@@ -84,6 +84,16 @@ impl FrozenDetector {
         }
     }
 
+    /// The temperature to bound the duty by: a reading that has not changed
+    /// may be stuck, so never below what the model says the wire reached
+    /// since the reading appeared (the issued duties heat it meanwhile).
+    pub(crate) fn bounding_c(&self, reading_c: f32) -> f64 {
+        let reading_c = f64::from(reading_c);
+        self.watch
+            .filter(|w| w.reading_c == reading_c)
+            .map_or(reading_c, |w| reading_c.max(w.predicted_c))
+    }
+
     #[cfg(test)]
     pub(crate) fn predicted_c(&self) -> Option<f64> {
         self.watch.map(|w| w.predicted_c)
@@ -152,5 +162,23 @@ mod tests {
         assert!(d.observe(25.0, 600 * MS));
         // A different reading clears it.
         assert!(!d.observe(25.25, 610 * MS));
+    }
+
+    #[test]
+    fn a_stuck_reading_is_bounded_by_the_prediction() {
+        let mut d = detector();
+        assert!(!d.observe(85.0, 0));
+        assert_eq!(d.bounding_c(85.0), 85.0);
+        for k in 1..=20u64 {
+            d.advance(0.01, 1.0);
+            assert!(!d.observe(85.0, k * 10 * MS));
+        }
+        // 0.2 s at full duty: the model has the wire well above the reading.
+        let predicted = d.predicted_c().unwrap();
+        assert!(predicted > 89.0, "{predicted}");
+        assert_eq!(d.bounding_c(85.0), predicted);
+        // A new reading starts afresh.
+        assert!(!d.observe(86.0, 210 * MS));
+        assert_eq!(d.bounding_c(86.0), 86.0);
     }
 }

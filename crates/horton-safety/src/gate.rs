@@ -4,8 +4,11 @@
 //! controller's request v (DESIGN.md sections 4 and 5):
 //!
 //! 1. A request that is missing, NaN or infinite counts as 0.
-//! 2. `u_max_i` comes from the wire's reading through the model rediscretized
-//!    to `sensor_age_max_s + hold_s`, aiming at `T_max - margin_c`.
+//! 2. `u_max_i` comes from the wire's temperature through the model
+//!    rediscretized to `sensor_age_max_s + hold_s`, aiming at
+//!    `T_max - margin_c`. The temperature is the reading, or, while the
+//!    reading has not changed (it may be stuck), the model's prediction since
+//!    it appeared when that is higher.
 //! 3. `duty_i = clamp(min(v, u_max_i), 0, 1)`, rounded down to f32.
 //! 4. Zero for every wire if there is no request, the sample is stale, or the
 //!    supervisor is disarmed or emergency-stopped (latched until `arm`).
@@ -207,7 +210,7 @@ impl Supervisor {
             } else if self.frozen[i].observe(t, sensor.stamp_ns) {
                 return Err(FAULT_TEMP_FROZEN);
             } else {
-                return Ok(f64::from(t));
+                return Ok(self.frozen[i].bounding_c(t));
             };
             self.frozen[i].reset();
             Err(why)
