@@ -307,3 +307,38 @@ pub fn last_truth(log_dir: &Path) -> Option<TruthRow> {
 pub fn monotonic_ns() -> u64 {
     horton_bus::monotonic_ns()
 }
+
+/// Every wire at zero duty in this ground-truth row.
+pub fn all_zero(r: &TruthRow) -> bool {
+    r.duty.iter().all(|d| *d == 0.0)
+}
+
+/// How far back before a fault the robot must have been driven for the fault
+/// to prove anything. Not a single row: this VM stalls processes for tens of
+/// milliseconds now and then, and the robot's hold zeroes it briefly.
+pub const DRIVEN_WINDOW_NS: u64 = 100_000_000;
+
+/// Some wire had non-zero duty in the `DRIVEN_WINDOW_NS` up to `t_ns`.
+pub fn driven_before(rows: &[TruthRow], t_ns: u64) -> bool {
+    rows.iter()
+        .filter(|r| r.mono_ns <= t_ns && r.mono_ns + DRIVEN_WINDOW_NS >= t_ns)
+        .any(|r| !all_zero(r))
+}
+
+/// After a fault at `t_ns`: (first all-zero row, first non-zero row after
+/// that), in ns after `t_ns`. Panics unless the robot was driven just before.
+pub fn zero_and_resume(rows: &[TruthRow], t_ns: u64) -> (u64, Option<u64>) {
+    assert!(
+        driven_before(rows, t_ns),
+        "the robot must be driven in the 100 ms before the fault, or the test proves nothing"
+    );
+    let zero = rows
+        .iter()
+        .find(|r| r.mono_ns > t_ns && all_zero(r))
+        .expect("the robot never reached zero duty");
+    let resume = rows
+        .iter()
+        .find(|r| r.mono_ns > zero.mono_ns && !all_zero(r))
+        .map(|r| r.mono_ns - t_ns);
+    (zero.mono_ns - t_ns, resume)
+}

@@ -48,10 +48,6 @@ fn seed() -> u64 {
     }
 }
 
-fn all_zero(r: &TruthRow) -> bool {
-    r.duty.iter().all(|d| *d == 0.0)
-}
-
 /// Sends `sig` to the service's current process, if it is one of this run's
 /// (the pid is checked against the namespace, so a reused pid is never hit).
 fn signal(ns: &str, service: &str, sig: i32) -> Result<u32, String> {

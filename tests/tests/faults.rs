@@ -11,10 +11,6 @@ const PERIOD_NS: u64 = 10_000_000;
 /// The CSV's rows are 1 ms apart: allow one row of resolution.
 const ROW_NS: u64 = 1_000_000;
 
-fn all_zero(r: &TruthRow) -> bool {
-    r.duty.iter().all(|d| *d == 0.0)
-}
-
 /// Starts the default scenario and waits until the robot is being driven.
 fn start_driven(name: &str) -> (Up, String) {
     bin_dir();
@@ -37,28 +33,6 @@ fn kill_service(ns: &str, service: &str, sig: i32) -> u64 {
     let t = monotonic_ns();
     assert_eq!(unsafe { libc::kill(pid as i32, sig) }, 0, "kill {service}");
     t
-}
-
-/// (first all-zero row after `t_ns`, first non-zero row after that) in ns after `t_ns`.
-fn zero_and_resume(rows: &[TruthRow], t_ns: u64) -> (u64, Option<u64>) {
-    let before = rows
-        .iter()
-        .rev()
-        .find(|r| r.mono_ns <= t_ns)
-        .expect("truth before the fault");
-    assert!(
-        !all_zero(before),
-        "the robot must be driven at the fault, or the test proves nothing"
-    );
-    let zero = rows
-        .iter()
-        .find(|r| r.mono_ns > t_ns && all_zero(r))
-        .expect("the robot never reached zero duty");
-    let resume = rows
-        .iter()
-        .find(|r| r.mono_ns > zero.mono_ns && !all_zero(r))
-        .map(|r| r.mono_ns - t_ns);
-    (zero.mono_ns - t_ns, resume)
 }
 
 /// What a SIGKILL of one service did to the robot.

@@ -27,10 +27,6 @@ const DUTY_MATCH: f64 = 2e-4;
 const STOP_NS: u64 = 2_000_000_000;
 const LOG_FILE: &str = "horton.hlog";
 
-fn all_zero(r: &TruthRow) -> bool {
-    r.duty.iter().all(|d| *d == 0.0)
-}
-
 fn ms(ns: u64) -> f64 {
     ns as f64 / 1e6
 }
@@ -135,28 +131,6 @@ fn assert_safe(rows: &[TruthRow], what: &str) {
             "{what}: wire {i} reached {m:.4} C > T_max {T_MAX_C} C"
         );
     }
-}
-
-/// (first all-zero row after `t_ns`, first non-zero row after that) in ns after `t_ns`.
-fn zero_and_resume(rows: &[TruthRow], t_ns: u64) -> (u64, Option<u64>) {
-    let before = rows
-        .iter()
-        .rev()
-        .find(|r| r.mono_ns <= t_ns)
-        .expect("truth before the fault");
-    assert!(
-        !all_zero(before),
-        "the robot must be driven at the fault, or the test proves nothing"
-    );
-    let zero = rows
-        .iter()
-        .find(|r| r.mono_ns > t_ns && all_zero(r))
-        .expect("the robot never reached zero duty");
-    let resume = rows
-        .iter()
-        .find(|r| r.mono_ns > zero.mono_ns && !all_zero(r))
-        .map(|r| r.mono_ns - t_ns);
-    (zero.mono_ns - t_ns, resume)
 }
 
 /// Every row in `[from_ns, to_ns]` is at zero duty, and there are rows there.
@@ -556,8 +530,8 @@ fn robot_sigkill_is_reported_once_and_control_resumes_on_the_restarted_robot() {
         ms(lost_ns)
     );
     assert!(
-        !all_zero(old_end),
-        "the robot must be driven when killed, or the test proves nothing"
+        driven_before(old, old_end.mono_ns),
+        "the robot must be driven in the 100 ms before it was killed, or the test proves nothing"
     );
     let first = &new[0];
     assert!(

@@ -9,10 +9,6 @@ use std::time::Duration;
 /// hold_s + one period + one truth row: the deadline for zero after a stop.
 const ZERO_DEADLINE_NS: u64 = 20_000_000 + 10_000_000 + 1_000_000;
 
-fn all_zero(r: &TruthRow) -> bool {
-    r.duty.iter().all(|d| *d == 0.0)
-}
-
 /// Runs `horton SUBCOMMAND --ns NS REST...` and asserts it succeeds; returns its stdout.
 fn horton(ns: &str, args: &[&str]) -> String {
     let out = Command::new(bin_dir().join("horton"))
