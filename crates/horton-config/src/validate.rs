@@ -154,6 +154,17 @@ pub fn check(c: &Config, file: &Path) -> Result<(), ConfigError> {
                 ),
             ));
         }
+        // The PIAW controller is built for gains >= 0 only (a negative gain
+        // would push the limb away from its setpoint).
+        for (gain, value) in [("k_p", limb.k_p), ("k_i", limb.k_i), ("k_a", limb.k_a)] {
+            if value < 0.0 {
+                return Err(key_error(
+                    file,
+                    format!("controller.limb[{j}].{gain}"),
+                    format!("limb {}: must be >= 0, got {value}", limb.name),
+                ));
+            }
+        }
     }
 
     let t = &c.trajectory;

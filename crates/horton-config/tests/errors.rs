@@ -122,3 +122,23 @@ fn config_round_trips_through_toml() {
     let again = parse(&c.to_toml(), Path::new("b.toml")).unwrap();
     assert_eq!(c, again);
 }
+
+#[test]
+fn negative_controller_gains_are_refused_naming_key_and_limb() {
+    for (gain, j, limb) in [("k_p", 0, "L1"), ("k_i", 2, "L3"), ("k_a", 4, "S2")] {
+        let e = broken(|t| {
+            // The j-th [[controller.limb]] table's gain line.
+            let start = t.match_indices("[[controller.limb]]").nth(j).unwrap().0;
+            let at = start + t[start..].find(&format!("{gain} = ")).unwrap();
+            let end = at + t[at..].find('\n').unwrap();
+            format!("{}{gain} = -0.5{}", &t[..at], &t[end..])
+        });
+        let msg = e.to_string();
+        let key = format!("controller.limb[{j}].{gain}");
+        assert_eq!(e.key(), Some(key.as_str()), "{msg}");
+        assert!(
+            msg.contains(&format!("limb {limb}")) && msg.contains("-0.5"),
+            "{msg}"
+        );
+    }
+}

@@ -138,7 +138,7 @@ fn main() -> ExitCode {
                 && !(d.is_finite() && d > 0.0)
             {
                 eprintln!("horton: --duration must be a positive number of seconds, got {d}");
-                return ExitCode::from(2);
+                return ExitCode::from(horton_exit::byte(horton_exit::BAD_CONFIG));
             }
             up::run(up::UpArgs {
                 config,
@@ -172,7 +172,7 @@ fn main() -> ExitCode {
             command: LogCommand::Export { out_dir, logfile },
         } => run_log_export(out_dir, logfile),
     };
-    ExitCode::from(code as u8)
+    ExitCode::from(horton_exit::byte(code))
 }
 
 fn control(ns: Option<String>, config: Option<PathBuf>, request: up::control::Request) -> i32 {
@@ -184,7 +184,7 @@ fn report(result: Result<(), String>) -> i32 {
         Ok(()) => 0,
         Err(e) => {
             eprintln!("horton: {e}");
-            1
+            horton_exit::VERIFY_FAILED
         }
     }
 }
@@ -222,17 +222,17 @@ fn run_verify(config: Option<PathBuf>) -> i32 {
         Ok(c) => c,
         Err(e) => {
             eprintln!("horton verify: {e}");
-            return up::EXIT_BAD_CONFIG;
+            return horton_exit::BAD_CONFIG;
         }
     };
     let report = config.verify();
     println!("{}: {}", path.display(), verify::render(&report).trim_end());
     if report.passes() {
-        up::EXIT_OK
+        horton_exit::OK
     } else {
         for line in report.failures() {
             println!("FAIL {line}");
         }
-        up::EXIT_VERIFY_FAILED
+        horton_exit::VERIFY_FAILED
     }
 }

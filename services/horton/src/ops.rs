@@ -95,6 +95,8 @@ pub fn kill(ns: &str, service: &str, signal: &str) -> Result<(), String> {
     let pid = row
         .pid
         .ok_or_else(|| format!("{service} is not running ({})", row.state))?;
+    check_same_process(service, pid, row.start_time, s.launcher_pid)?;
+    // SAFETY: kill(2); the pid was just checked to be the service's process.
     if unsafe { libc::kill(pid as libc::pid_t, sig) } != 0 {
         return Err(format!(
             "cannot send {} to {service} (pid {pid}): {}",
@@ -104,4 +106,65 @@ pub fn kill(ns: &str, service: &str, signal: &str) -> Result<(), String> {
     }
     println!("sent {} to {service} (pid {pid})", signal_name(sig));
     Ok(())
+}
+
+/// The pid in the state file may be stale (the service exited or restarted
+/// since the last write, up to 250 ms ago) and the kernel may have given it
+/// to another process: only signal it while it is the launcher's child that
+/// started when the state file says.
+fn check_same_process(
+    service: &str,
+    pid: u32,
+    recorded_start: Option<u64>,
+    launcher_pid: u32,
+) -> Result<(), String> {
+    let stale = || {
+        format!(
+            "{service}'s pid {pid} in the state file is no longer {service} (it exited or restarted since); nothing was sent: run `horton ps` and try again"
+        )
+    };
+    let recorded = recorded_start.ok_or_else(|| {
+        format!("the state file records no start time for {service} (pid {pid}); nothing was sent")
+    })?;
+    let now = state_file::process_start_time(pid).ok_or_else(stale)?;
+    if now != recorded || parent_pid(pid) != Some(launcher_pid) {
+        return Err(stale());
+    }
+    Ok(())
+}
+
+fn parent_pid(pid: u32) -> Option<u32> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    stat.rsplit_once(')')?
+        .1
+        .split_whitespace()
+        .nth(1)?
+        .parse()
+        .ok()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn kill_refuses_a_pid_whose_start_time_differs_from_the_state_file() {
+        let mut child = std::process::Command::new("sleep")
+            .arg("30")
+            .spawn()
+            .unwrap();
+        let pid = child.id();
+        let me = std::process::id();
+        let start = state_file::process_start_time(pid).expect("the child's start time");
+        assert_eq!(check_same_process("logger", pid, Some(start), me), Ok(()));
+        let err = check_same_process("logger", pid, Some(start + 1), me).unwrap_err();
+        assert!(err.contains("no longer logger"), "{err}");
+        // Not the launcher's child.
+        assert!(check_same_process("logger", pid, Some(start), me + 1).is_err());
+        assert!(check_same_process("logger", pid, None, me).is_err());
+        child.kill().unwrap();
+        child.wait().unwrap();
+        let err = check_same_process("logger", pid, Some(start), me).unwrap_err();
+        assert!(err.contains("no longer logger"), "{err}");
+    }
 }

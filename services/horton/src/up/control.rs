@@ -1,13 +1,15 @@
 //! The control channel from a second terminal to a running `horton up`: a
 //! Unix stream socket at `/tmp/horton-run/<ns>/control.sock`, one JSON
-//! request line and one JSON reply line per connection. The launcher polls
-//! it every tick; the CLI (`horton arm`, `disarm`, `estop`, `swap`) is the client.
+//! request line and one JSON reply line per connection. Clients are served on
+//! their own threads; the launcher's tick takes the requests that have
+//! arrived (see `ControlServer`). The CLI (`horton arm`, `disarm`, `estop`, `swap`) is the client.
 
 use super::state_file;
 use serde::{Deserialize, Serialize};
 use std::io::{BufRead, BufReader, Write};
 use std::os::unix::net::{UnixListener, UnixStream};
 use std::path::PathBuf;
+use std::sync::mpsc;
 use std::time::Duration;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -48,10 +50,32 @@ pub fn socket_path(namespace: &str) -> PathBuf {
     state_file::dir(namespace).join("control.sock")
 }
 
+/// One request from a client and the way back to it.
+pub struct Pending {
+    pub request: Request,
+    reply_to: mpsc::Sender<Reply>,
+}
+
+impl Pending {
+    /// Answers the client (a client that hung up is no error of ours).
+    pub fn answer(self, reply: Reply) {
+        let _ = self.reply_to.send(reply);
+    }
+}
+
+/// The listening socket. A thread accepts connections and gives each client
+/// its own thread, so that a slow client never holds up the launcher's tick:
+/// the tick only takes finished requests from [`ControlServer::try_next`].
 pub struct ControlServer {
-    listener: UnixListener,
+    requests: mpsc::Receiver<Pending>,
     path: PathBuf,
 }
+
+/// How long a client may take to send its request line.
+const CLIENT_READ_TIMEOUT: Duration = Duration::from_secs(1);
+/// How long a client thread waits for the launcher's answer (a swap waits
+/// for the old controller to stop, up to its 3 s grace).
+const ANSWER_TIMEOUT: Duration = Duration::from_secs(12);
 
 impl ControlServer {
     /// Binds the namespace's socket (a stale one from a killed launcher is replaced).
@@ -62,25 +86,42 @@ impl ControlServer {
         let _ = std::fs::remove_file(&path);
         let listener = UnixListener::bind(&path)
             .map_err(|e| format!("cannot listen on {}: {e}", path.display()))?;
-        listener.set_nonblocking(true).map_err(|e| e.to_string())?;
-        Ok(Self { listener, path })
+        let (tx, requests) = mpsc::channel();
+        std::thread::Builder::new()
+            .name("control-accept".into())
+            .spawn(move || {
+                for stream in listener.incoming() {
+                    let Ok(stream) = stream else { continue };
+                    let tx = tx.clone();
+                    let _ = std::thread::Builder::new()
+                        .name("control-client".into())
+                        .spawn(move || serve_one(stream, &tx));
+                }
+            })
+            .map_err(|e| format!("cannot start the control thread: {e}"))?;
+        Ok(Self { requests, path })
     }
 
-    /// Serves every pending request with `handle`, without blocking when none is.
-    pub fn serve_pending(&self, mut handle: impl FnMut(Request) -> Reply) {
-        while let Ok((stream, _)) = self.listener.accept() {
-            let _ = serve_one(stream, &mut handle);
-        }
+    /// The next request that has fully arrived, without blocking.
+    pub fn try_next(&self) -> Option<Pending> {
+        self.requests.try_recv().ok()
     }
 }
 
-fn serve_one(stream: UnixStream, handle: &mut impl FnMut(Request) -> Reply) -> std::io::Result<()> {
-    stream.set_nonblocking(false)?;
-    stream.set_read_timeout(Some(Duration::from_secs(1)))?;
+fn serve_one(stream: UnixStream, requests: &mpsc::Sender<Pending>) -> std::io::Result<()> {
+    stream.set_read_timeout(Some(CLIENT_READ_TIMEOUT))?;
     let mut line = String::new();
     BufReader::new(&stream).read_line(&mut line)?;
     let reply = match serde_json::from_str::<Request>(line.trim()) {
-        Ok(request) => handle(request),
+        Ok(request) => {
+            let (reply_to, answer) = mpsc::channel();
+            if requests.send(Pending { request, reply_to }).is_err() {
+                return Ok(()); // the launcher is going away
+            }
+            answer
+                .recv_timeout(ANSWER_TIMEOUT)
+                .unwrap_or_else(|_| Reply::err("the launcher did not answer in time"))
+        }
         Err(e) => Reply::err(format!("bad request {:?}: {e}", line.trim())),
     };
     let mut out = serde_json::to_string(&reply).expect("reply serialises");
@@ -145,6 +186,34 @@ mod tests {
     }
 
     #[test]
+    fn a_silent_client_does_not_hold_up_the_next_one() {
+        let ns = format!("control_slow_{}", std::process::id());
+        let server = ControlServer::bind(&ns).unwrap();
+        // Connects and never sends a line.
+        let _silent = UnixStream::connect(socket_path(&ns)).unwrap();
+        let client = std::thread::spawn({
+            let ns = ns.clone();
+            move || send(&ns, &Request::Arm)
+        });
+        let started = std::time::Instant::now();
+        let pending = loop {
+            if let Some(p) = server.try_next() {
+                break p;
+            }
+            assert!(
+                started.elapsed() < CLIENT_READ_TIMEOUT,
+                "the second client waited behind the silent one"
+            );
+            std::thread::sleep(Duration::from_millis(1));
+        };
+        assert_eq!(pending.request, Request::Arm);
+        pending.answer(Reply::ok("armed"));
+        assert_eq!(client.join().unwrap().unwrap(), Reply::ok("armed"));
+        drop(server);
+        state_file::remove(&ns);
+    }
+
+    #[test]
     fn a_server_answers_a_client() {
         let ns = format!("control_test_{}", std::process::id());
         let server = ControlServer::bind(&ns).unwrap();
@@ -152,16 +221,16 @@ mod tests {
             let ns = ns.clone();
             move || send(&ns, &Request::Estop)
         });
-        let mut seen = None;
         let deadline = std::time::Instant::now() + Duration::from_secs(5);
-        while seen.is_none() && std::time::Instant::now() < deadline {
-            server.serve_pending(|r| {
-                seen = Some(r);
-                Reply::ok("stopped")
-            });
+        let pending = loop {
+            if let Some(p) = server.try_next() {
+                break p;
+            }
+            assert!(std::time::Instant::now() < deadline, "no request arrived");
             std::thread::sleep(Duration::from_millis(5));
-        }
-        assert_eq!(seen, Some(Request::Estop));
+        };
+        assert_eq!(pending.request, Request::Estop);
+        pending.answer(Reply::ok("stopped"));
         assert_eq!(client.join().unwrap().unwrap(), Reply::ok("stopped"));
         drop(server);
         assert!(!socket_path(&ns).exists());

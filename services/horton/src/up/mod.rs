@@ -3,24 +3,21 @@
 
 pub mod child;
 pub mod control;
+pub mod machine;
 pub mod state_file;
 pub mod status;
 
 use crate::build_siblings::{bin_dir, ensure_built};
-use child::{ChildEnv, ServiceSpec, State, Supervised};
-use control::{ControlServer, Reply, Request};
+use child::{ChildEnv, Children};
+use control::{ControlServer, Pending};
 use horton_bus::{Bus, Waiter, Wake};
 use horton_config::Config;
+use horton_exit::{BAD_CONFIG, OK, SERVICE_FAILED, VERIFY_FAILED};
 use horton_msgs::{ArmState, DriverStats, SafeCommand, SensorSample};
+use machine::{Answer, ServiceSpec, Stack};
 use status::Status;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
-
-/// Exit codes of `horton up`.
-pub const EXIT_OK: i32 = 0;
-pub const EXIT_VERIFY_FAILED: i32 = 1;
-pub const EXIT_BAD_CONFIG: i32 = 2;
-pub const EXIT_SERVICE_FAILED: i32 = 3;
 
 #[derive(Debug, Clone, Default)]
 pub struct UpArgs {
@@ -30,17 +27,6 @@ pub struct UpArgs {
     pub controller: Option<String>,
     pub port: Option<String>,
 }
-
-/// The order in which services stop: the controller first, then the driver
-/// (which sends zeros on its way out), then the rest, the robot last.
-const STOP_ORDER: [&str; 6] = [
-    "controller",
-    "driver",
-    "trajectory",
-    "supervisor",
-    "logger",
-    "sim",
-];
 
 fn new_run_dir() -> PathBuf {
     let secs = std::time::SystemTime::now()
@@ -95,7 +81,7 @@ pub fn load_verified(path: &Path) -> Result<Config, i32> {
         Ok(c) => c,
         Err(e) => {
             eprintln!("horton: {e}");
-            return Err(EXIT_BAD_CONFIG);
+            return Err(BAD_CONFIG);
         }
     };
     let report = config.verify();
@@ -111,7 +97,7 @@ pub fn load_verified(path: &Path) -> Result<Config, i32> {
             "  (run `horton verify --config {}` for the full table)",
             path.display()
         );
-        return Err(EXIT_VERIFY_FAILED);
+        return Err(VERIFY_FAILED);
     }
     Ok(config)
 }
@@ -192,11 +178,11 @@ pub fn run(args: UpArgs) -> i32 {
             "horton: a horton up (pid {}) is already running in namespace {namespace}; stop it first or use another [bus] namespace",
             running.launcher_pid
         );
-        return EXIT_SERVICE_FAILED;
+        return SERVICE_FAILED;
     }
     if let Err(e) = ensure_built() {
         eprintln!("horton: {e}");
-        return EXIT_SERVICE_FAILED;
+        return SERVICE_FAILED;
     }
     let log_dir = absolute(&args.log_dir.clone().unwrap_or_else(new_run_dir));
     if let Err(e) = std::fs::create_dir_all(&log_dir) {
@@ -204,7 +190,7 @@ pub fn run(args: UpArgs) -> i32 {
             "horton: cannot create the log directory {}: {e}",
             log_dir.display()
         );
-        return EXIT_SERVICE_FAILED;
+        return SERVICE_FAILED;
     }
     let _ = std::fs::copy(&config_path, log_dir.join("config.toml"));
 
@@ -213,14 +199,14 @@ pub fn run(args: UpArgs) -> i32 {
         Ok(b) => b,
         Err(e) => {
             eprintln!("horton: {e}");
-            return EXIT_SERVICE_FAILED;
+            return SERVICE_FAILED;
         }
     };
     let topics = match bus.create_all() {
         Ok(t) => t,
         Err(e) => {
             eprintln!("horton: {e}");
-            return EXIT_SERVICE_FAILED;
+            return SERVICE_FAILED;
         }
     };
     let subs = (|| {
@@ -234,7 +220,7 @@ pub fn run(args: UpArgs) -> i32 {
         Ok(s) => s,
         Err(e) => {
             eprintln!("horton: {e}");
-            return EXIT_SERVICE_FAILED;
+            return SERVICE_FAILED;
         }
     };
     // The arm state is the launcher's, so that an e-stop outlives a supervisor restart.
@@ -242,18 +228,15 @@ pub fn run(args: UpArgs) -> i32 {
         Ok(p) => p,
         Err(e) => {
             eprintln!("horton: {e}");
-            return EXIT_SERVICE_FAILED;
+            return SERVICE_FAILED;
         }
     };
-    let mut arm = ArmState {
-        armed: u32::from(config.supervisor.start_armed),
-        ..ArmState::default()
-    };
+    let mut arm = ArmState::default();
     let control = match ControlServer::bind(&namespace) {
         Ok(c) => c,
         Err(e) => {
             eprintln!("horton: {e}");
-            return EXIT_SERVICE_FAILED;
+            return SERVICE_FAILED;
         }
     };
 
@@ -261,7 +244,7 @@ pub fn run(args: UpArgs) -> i32 {
         Ok(s) => s,
         Err(e) => {
             eprintln!("horton: {e}");
-            return EXIT_BAD_CONFIG;
+            return BAD_CONFIG;
         }
     };
     let env = ChildEnv {
@@ -270,7 +253,8 @@ pub fn run(args: UpArgs) -> i32 {
         log_dir: log_dir.clone(),
         run_start_ns: horton_bus::monotonic_ns(),
     };
-    let mut services: Vec<Supervised> = specs.into_iter().map(Supervised::new).collect();
+    let mut children = Children::new(env, specs.len());
+    let mut stack = Stack::new(specs, config.supervisor.start_armed);
     println!(
         "horton: namespace {namespace}, config {}, logs in {}{}",
         config_path.display(),
@@ -279,138 +263,132 @@ pub fn run(args: UpArgs) -> i32 {
             .map(|d| format!(", for {d} s"))
             .unwrap_or_default()
     );
-    for s in services.iter_mut() {
-        if let Err(e) = s.start(&env) {
-            eprintln!("horton: {e}");
-            shutdown(&mut services);
-            return EXIT_SERVICE_FAILED;
-        }
-    }
-    println!(
-        "horton: started {}",
-        services
-            .iter()
-            .map(|s| format!("{} ({})", s.spec.name, s.pid().unwrap_or(0)))
-            .collect::<Vec<_>>()
-            .join(", ")
-    );
+    let start = Instant::now();
+    let clock = || start.elapsed();
+    stack.start_all(clock(), &mut children);
+    print_notes(&mut stack);
 
     let waiter = match Waiter::new() {
-        Ok(w) => w,
+        Ok(w) => Some(w),
         Err(e) => {
             eprintln!("horton: {e}");
-            shutdown(&mut services);
-            return EXIT_SERVICE_FAILED;
+            stack.stop_all(clock(), SERVICE_FAILED, &mut children);
+            None
         }
     };
-    let start = Instant::now();
     let end = args.duration_s.map(|d| start + Duration::from_secs_f64(d));
     let mut status = Status::default();
     let mut next_line = start + Duration::from_secs(1);
-    let mut exit_code = EXIT_OK;
     let mut next_state_write = start;
+    let mut swap_client: Option<Pending> = None;
     let tick = Duration::from_millis(20);
-    loop {
+    // One tick: take inputs, feed the machine, carry out what it decided,
+    // publish. Nothing in it waits on a client or a child.
+    let exit_code = loop {
         let now = Instant::now();
         let timeout = end.map_or(tick, |e| e.saturating_duration_since(now).min(tick));
-        match waiter.wait(timeout) {
-            Ok(Wake::Stop) => {
-                println!("horton: stop requested");
-                break;
-            }
-            Ok(Wake::Ready) => {}
-            Err(e) => {
-                eprintln!("horton: {e}");
-                exit_code = EXIT_SERVICE_FAILED;
-                break;
-            }
+        match (&waiter, stack.stopping()) {
+            (Some(w), false) => match w.wait(timeout) {
+                Ok(Wake::Stop) => {
+                    println!("horton: stop requested");
+                    stack.stop_all(clock(), OK, &mut children);
+                }
+                Ok(Wake::Ready) => {}
+                Err(e) => {
+                    eprintln!("horton: {e}");
+                    stack.stop_all(clock(), SERVICE_FAILED, &mut children);
+                }
+            },
+            // Stopping: the stop signal has been seen; just pace the ticks.
+            _ => std::thread::sleep(Duration::from_millis(5)),
         }
         let _ = sensor_sub.drain(|s: SensorSample| status.on_sensor(&s));
         let _ = safe_sub.drain(|c: SafeCommand| status.on_safe_cmd(&c));
         let _ = stats_sub.drain(|d: DriverStats| status.on_driver_stats(&d));
-        control.serve_pending(|request| handle_request(request, &mut arm, &mut services, &env));
+        while let Some(pending) = control.try_next() {
+            match stack.request(pending.request.clone(), clock(), &mut children) {
+                Answer::Now(reply) => pending.answer(reply),
+                Answer::Later => swap_client = Some(pending),
+            }
+        }
+        arm.armed = u32::from(stack.armed);
+        arm.estop = u32::from(stack.estop);
         arm.stamp_ns = horton_bus::monotonic_ns();
         if let Err(e) = arm_pub.send(arm) {
             eprintln!("horton: {e}");
         }
         arm.seq += 1;
 
+        for (index, exit) in children.reap() {
+            stack.on_exit(index, exit, clock(), &mut children);
+        }
+        stack.tick(clock(), &mut children);
+        if let Some(reply) = stack.take_swap_reply()
+            && let Some(client) = swap_client.take()
+        {
+            client.answer(reply);
+        }
+        print_notes(&mut stack);
+        if let Some(code) = stack.finished() {
+            break code;
+        }
+
         let now = Instant::now();
-        let mut fatal = None;
-        for s in services.iter_mut() {
-            if let Some(line) = s.poll(now) {
-                println!("horton: {line}");
-            }
-            if let Some(result) = s.restart_if_due(now, &env) {
-                match result {
-                    Ok(line) => println!("horton: {line}"),
-                    Err(e) => {
-                        eprintln!("horton: {e}");
-                        fatal = Some(s.spec.name);
-                    }
-                }
-            }
-            if s.state == State::Failed && matches!(s.spec.name, "driver" | "supervisor" | "sim") {
-                fatal = Some(s.spec.name);
-            }
-        }
-        if let Some(name) = fatal {
-            eprintln!("horton: {name} has failed; stopping everything safely");
-            exit_code = EXIT_SERVICE_FAILED;
-            break;
-        }
         if now >= next_state_write {
-            write_state(&services, &namespace, &log_dir, now);
+            write_state(&stack, &namespace, &log_dir, clock());
             next_state_write = now + Duration::from_millis(250);
         }
         if now >= next_line {
-            let up: Vec<&str> = services
-                .iter()
-                .filter(|s| s.state == State::Running)
-                .map(|s| s.spec.name)
-                .collect();
             println!(
                 "{} | {}",
                 status.line(
                     now.duration_since(start).as_secs_f64(),
                     Duration::from_secs(1),
-                    &up.join(",")
+                    &stack.running().join(",")
                 ),
                 arm_word(&arm)
             );
             next_line += Duration::from_secs(1);
         }
-        if end.is_some_and(|e| now >= e) {
+        if end.is_some_and(|e| now >= e) && !stack.stopping() {
             println!("horton: --duration reached");
-            break;
+            stack.stop_all(clock(), OK, &mut children);
         }
-    }
-    if services.iter().any(|s| s.state == State::Failed) {
-        exit_code = EXIT_SERVICE_FAILED;
-    }
-    shutdown(&mut services);
+    };
     state_file::remove(&namespace);
     let _ = sensor_sub.drain(|s: SensorSample| status.on_sensor(&s));
     let _ = safe_sub.drain(|c: SafeCommand| status.on_safe_cmd(&c));
-    print_summary(&status, &services, start.elapsed());
+    print_summary(&status, &stack, start.elapsed());
     drop(topics);
     exit_code
 }
 
-fn write_state(services: &[Supervised], namespace: &str, log_dir: &Path, now: Instant) {
+fn print_notes(stack: &mut Stack) {
+    for note in stack.take_notes() {
+        if note.error {
+            eprintln!("horton: {}", note.text);
+        } else {
+            println!("horton: {}", note.text);
+        }
+    }
+}
+
+fn write_state(stack: &Stack, namespace: &str, log_dir: &Path, now: Duration) {
     let state = state_file::LauncherState {
         launcher_pid: std::process::id(),
         namespace: namespace.to_string(),
         log_dir: log_dir.display().to_string(),
-        services: services
+        services: stack
+            .services
             .iter()
             .map(|s| state_file::ServiceRow {
                 name: s.spec.name.to_string(),
-                pid: s.pid(),
+                pid: s.pid,
                 state: s.state.as_str().to_string(),
                 restarts: s.restarts,
                 uptime_s: s.uptime(now).as_secs_f64(),
                 last_exit: s.last_exit.clone(),
+                start_time: s.pid.and_then(state_file::process_start_time),
             })
             .collect(),
     };
@@ -430,78 +408,7 @@ fn arm_word(arm: &ArmState) -> &'static str {
     }
 }
 
-/// One request from `horton arm|disarm|estop|swap`.
-fn handle_request(
-    request: Request,
-    arm: &mut ArmState,
-    services: &mut [Supervised],
-    env: &ChildEnv,
-) -> Reply {
-    match request {
-        Request::Arm => {
-            *arm = ArmState {
-                armed: 1,
-                estop: 0,
-                ..*arm
-            };
-            println!("horton: armed");
-            Reply::ok("armed")
-        }
-        Request::Disarm => {
-            arm.armed = 0;
-            println!("horton: disarmed");
-            Reply::ok("disarmed: the supervisor sends zeros until `horton arm`")
-        }
-        Request::Estop => {
-            *arm = ArmState {
-                armed: 0,
-                estop: 1,
-                ..*arm
-            };
-            println!("horton: E-STOP");
-            Reply::ok("e-stop: every wire at zero, latched until `horton arm`")
-        }
-        Request::Swap { service, argv } => {
-            if service != "controller" {
-                return Reply::err(format!("only the controller can be swapped, not {service}"));
-            }
-            let Some(program) = argv.first() else {
-                return Reply::err("swap needs a command: horton swap controller -- CMD [ARGS...]");
-            };
-            let Some(s) = services.iter_mut().find(|s| s.spec.name == "controller") else {
-                return Reply::err("this stack has no controller");
-            };
-            // The supervisor zeroes the robot while no controller answers.
-            s.stop(Duration::from_secs(3));
-            s.spec.program = PathBuf::from(program);
-            s.spec.args = argv[1..].to_vec();
-            match s.start(env) {
-                Ok(()) => {
-                    let line = format!(
-                        "controller swapped to `{}` (pid {})",
-                        argv.join(" "),
-                        s.pid().unwrap_or(0)
-                    );
-                    println!("horton: {line}");
-                    Reply::ok(line)
-                }
-                Err(e) => Reply::err(format!(
-                    "{e}; no controller is running (the supervisor keeps the robot at zero)"
-                )),
-            }
-        }
-    }
-}
-
-fn shutdown(services: &mut [Supervised]) {
-    for name in STOP_ORDER {
-        for s in services.iter_mut().filter(|s| s.spec.name == name) {
-            s.stop(Duration::from_secs(3));
-        }
-    }
-}
-
-fn print_summary(status: &Status, services: &[Supervised], elapsed: Duration) {
+fn print_summary(status: &Status, stack: &Stack, elapsed: Duration) {
     println!("horton: summary after {:.1} s", elapsed.as_secs_f64());
     println!(
         "  sensor samples {}, safe commands {}",
@@ -529,7 +436,7 @@ fn print_summary(status: &Status, services: &[Supervised], elapsed: Duration) {
         "  gaps: sensor {}, safe_cmd {}",
         status.sensor_gaps.gaps, status.safe_cmd_gaps.gaps
     );
-    for s in services {
+    for s in &stack.services {
         println!(
             "  {:<10} {:<9} restarts {:<3} last exit {}",
             s.spec.name,

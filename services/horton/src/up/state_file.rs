@@ -14,6 +14,10 @@ pub struct ServiceRow {
     pub restarts: u32,
     pub uptime_s: f64,
     pub last_exit: Option<String>,
+    /// The process's start time (`/proc/<pid>/stat` field 22, clock ticks
+    /// since boot): `horton kill` checks the pid is still this process.
+    #[serde(default)]
+    pub start_time: Option<u64>,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -66,4 +70,15 @@ pub fn read(namespace: &str) -> Result<LauncherState, String> {
         ));
     }
     Ok(state)
+}
+
+/// Start time of process `pid` in clock ticks since boot (field 22 of
+/// `/proc/<pid>/stat`), `None` when there is no such process. A recycled pid
+/// has another start time.
+pub fn process_start_time(pid: u32) -> Option<u64> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    // The command name (field 2) is in parentheses and may hold spaces.
+    let after_name = stat.rsplit_once(')')?.1;
+    // Fields from 3 on; the start time is field 22.
+    after_name.split_whitespace().nth(22 - 3)?.parse().ok()
 }
