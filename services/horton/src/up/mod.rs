@@ -339,8 +339,13 @@ pub fn run(args: UpArgs) -> i32 {
             next_state_write = now + Duration::from_millis(250);
         }
         if now >= next_line {
+            let swapping = if stack.swap_under_way() {
+                " | swapping the controller"
+            } else {
+                ""
+            };
             println!(
-                "{} | {}",
+                "{} | {}{swapping}",
                 status.line(
                     now.duration_since(start).as_secs_f64(),
                     Duration::from_secs(1),
