@@ -20,21 +20,30 @@ struct Args {
 }
 
 fn main() -> ExitCode {
-    match run(Args::parse()) {
+    let args = Args::parse();
+    // A config that does not parse would not parse on a restart either.
+    let loaded = match horton_config::load_for_service(args.config.as_deref()) {
+        Ok(loaded) => loaded,
+        Err(e) => {
+            eprintln!("horton-controller: {e}");
+            return ExitCode::from(horton_exit::BAD_CONFIG);
+        }
+    };
+    match run(loaded) {
         Ok(()) => ExitCode::SUCCESS,
         Err(message) => {
             eprintln!("horton-controller: {message}");
-            ExitCode::FAILURE
+            ExitCode::from(horton_exit::SERVICE_FAILED)
         }
     }
 }
 
-fn run(args: Args) -> Result<(), String> {
+fn run(loaded: horton_config::ServiceConfig) -> Result<(), String> {
     let horton_config::ServiceConfig {
         config,
         namespace: ns,
         ..
-    } = horton_config::load_for_service(args.config.as_deref()).map_err(|e| e.to_string())?;
+    } = loaded;
     let mut controller = PoseController::new(
         config.piaw_gains(),
         config.robot.period_s(),

@@ -18,7 +18,7 @@ use std::process::ExitCode;
 use std::time::Duration;
 
 /// Exit code for a robot or config the driver refuses (the launcher does not restart it).
-const EXIT_REFUSED: u8 = 78;
+const EXIT_REFUSED: u8 = horton_exit::REFUSED;
 
 #[derive(Parser)]
 #[command(name = "horton-driver", about = "Horton's serial I/O driver")]
@@ -61,12 +61,12 @@ fn run(args: Args) -> Result<(), (u8, String)> {
         namespace: ns,
         ..
     } = horton_config::load_for_service(args.config.as_deref())
-        .map_err(|e| (EXIT_REFUSED, e.to_string()))?;
+        .map_err(|e| (horton_exit::BAD_CONFIG, e.to_string()))?;
     let port_path = args
         .port
         .clone()
         .unwrap_or_else(|| config.robot.port.clone());
-    let bus_err = |e: horton_bus::BusError| (3, e.to_string());
+    let bus_err = |e: horton_bus::BusError| (horton_exit::SERVICE_FAILED, e.to_string());
     let bus = Bus::join("horton-driver", &ns).map_err(bus_err)?;
     let safe_topic = bus.topic::<SafeCommand>().map_err(bus_err)?;
     // The supervisor must be the only source of what reaches the hardware.

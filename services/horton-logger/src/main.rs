@@ -42,11 +42,20 @@ struct Args {
 }
 
 fn main() -> ExitCode {
-    match run(Args::parse()) {
+    let args = Args::parse();
+    // A config that does not parse would not parse on a restart either.
+    let loaded = match horton_config::load_for_service(args.config.as_deref()) {
+        Ok(loaded) => loaded,
+        Err(e) => {
+            eprintln!("horton-logger: {e}");
+            return ExitCode::from(horton_exit::BAD_CONFIG);
+        }
+    };
+    match run(args, loaded) {
         Ok(()) => ExitCode::SUCCESS,
         Err(message) => {
             eprintln!("horton-logger: {message}");
-            ExitCode::FAILURE
+            ExitCode::from(horton_exit::SERVICE_FAILED)
         }
     }
 }
@@ -87,12 +96,12 @@ impl Recorder {
     }
 }
 
-fn run(args: Args) -> Result<(), String> {
+fn run(args: Args, loaded: horton_config::ServiceConfig) -> Result<(), String> {
     let horton_config::ServiceConfig {
         config,
         namespace: ns,
         ..
-    } = horton_config::load_for_service(args.config.as_deref()).map_err(|e| e.to_string())?;
+    } = loaded;
     let log_dir = args
         .log_dir
         .or_else(|| {

@@ -64,19 +64,26 @@ fn main() -> ExitCode {
 type Failure = (u8, String);
 
 fn fail(e: impl std::fmt::Display) -> Failure {
-    (1, e.to_string())
+    (horton_exit::SERVICE_FAILED, e.to_string())
+}
+
+/// The config loaded but the robot cannot be built from it: a restart would refuse again.
+fn refuse(e: impl std::fmt::Display) -> Failure {
+    (horton_exit::REFUSED, e.to_string())
 }
 
 fn run(cli: Cli) -> Result<(), Failure> {
     let boot_ns = monotonic_ns();
     let config_path = horton_config::resolve_path(cli.config.as_deref());
-    let config = horton_config::load(&config_path).map_err(|e| (2, e.to_string()))?;
+    let config =
+        horton_config::load(&config_path).map_err(|e| (horton_exit::BAD_CONFIG, e.to_string()))?;
     let duration_ns = match cli.duration {
         Some(s) if s.is_finite() && s > 0.0 => Some((s * 1e9) as u64),
         Some(s) => {
-            return Err(fail(format!(
-                "--duration {s}: must be a positive number of seconds"
-            )));
+            return Err((
+                horton_exit::BAD_CONFIG,
+                format!("--duration {s}: must be a positive number of seconds"),
+            ));
         }
         None => None,
     };
@@ -96,7 +103,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
     })?;
 
     let run_start = run_start_ns(boot_ns);
-    let settings = RobotSettings::from_config(&config, run_start, boot_ns).map_err(fail)?;
+    let settings = RobotSettings::from_config(&config, run_start, boot_ns).map_err(refuse)?;
     let plant_params = params::plant_params(&config);
     signals::install().map_err(|e| fail(format!("cannot install signal handlers: {e}")))?;
 
@@ -111,7 +118,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
 
     let start_ns = monotonic_ns();
     let mut robot =
-        Robot::new(plant_params.clone(), settings.clone(), start_ns, last_row).map_err(fail)?;
+        Robot::new(plant_params.clone(), settings.clone(), start_ns, last_row).map_err(refuse)?;
     announce(
         &config,
         &config_path,

@@ -14,7 +14,7 @@ use std::process::ExitCode;
 use std::time::Duration;
 
 /// Exit code for a config the supervisor refuses (the launcher does not restart it).
-const EXIT_REFUSED: u8 = 78;
+const EXIT_REFUSED: u8 = horton_exit::REFUSED;
 
 #[derive(Parser)]
 #[command(name = "horton-supervisor", about = "Horton's safety supervisor")]
@@ -61,7 +61,7 @@ fn run(args: Args) -> Result<(), (u8, String)> {
         config,
         namespace: ns,
     } = horton_config::load_for_service(args.config.as_deref())
-        .map_err(|e| (EXIT_REFUSED, e.to_string()))?;
+        .map_err(|e| (horton_exit::BAD_CONFIG, e.to_string()))?;
     let mut supervisor = Supervisor::new(
         config.thermal_models(),
         config.supervisor_limits(),
@@ -78,7 +78,7 @@ fn run(args: Args) -> Result<(), (u8, String)> {
         )
     })?;
 
-    let bus_err = |e: horton_bus::BusError| (3, e.to_string());
+    let bus_err = |e: horton_bus::BusError| (horton_exit::SERVICE_FAILED, e.to_string());
     let bus = Bus::join("horton-supervisor", &ns).map_err(bus_err)?;
     let safe_topic = bus.topic::<SafeCommand>().map_err(bus_err)?;
     // Only one gate may feed the driver: refuse a safe_cmd that allows more.

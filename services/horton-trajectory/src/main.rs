@@ -21,21 +21,35 @@ struct Args {
 }
 
 fn main() -> ExitCode {
-    match run(Args::parse()) {
+    let args = Args::parse();
+    // A config that does not parse would not parse on a restart either.
+    let loaded = match horton_config::load_for_service(args.config.as_deref()) {
+        Ok(loaded) => loaded,
+        Err(e) => {
+            eprintln!("horton-trajectory: {e}");
+            return ExitCode::from(horton_exit::BAD_CONFIG);
+        }
+    };
+    // A trajectory the player cannot build would fail again on a restart.
+    if let Err(e) = loaded.config.trajectory() {
+        eprintln!("horton-trajectory: {e}");
+        return ExitCode::from(horton_exit::REFUSED);
+    }
+    match run(loaded) {
         Ok(()) => ExitCode::SUCCESS,
         Err(message) => {
             eprintln!("horton-trajectory: {message}");
-            ExitCode::FAILURE
+            ExitCode::from(horton_exit::SERVICE_FAILED)
         }
     }
 }
 
-fn run(args: Args) -> Result<(), String> {
+fn run(loaded: horton_config::ServiceConfig) -> Result<(), String> {
     let horton_config::ServiceConfig {
         config,
         namespace: ns,
         ..
-    } = horton_config::load_for_service(args.config.as_deref()).map_err(|e| e.to_string())?;
+    } = loaded;
     let trajectory = config.trajectory()?;
     let e = |e: horton_bus::BusError| e.to_string();
     let bus = Bus::join("horton-trajectory", &ns).map_err(e)?;

@@ -138,7 +138,7 @@ fn main() -> ExitCode {
                 && !(d.is_finite() && d > 0.0)
             {
                 eprintln!("horton: --duration must be a positive number of seconds, got {d}");
-                return ExitCode::from(horton_exit::byte(horton_exit::BAD_CONFIG));
+                return ExitCode::from(horton_exit::BAD_CONFIG);
             }
             up::run(up::UpArgs {
                 config,
@@ -172,14 +172,14 @@ fn main() -> ExitCode {
             command: LogCommand::Export { out_dir, logfile },
         } => run_log_export(out_dir, logfile),
     };
-    ExitCode::from(horton_exit::byte(code))
+    ExitCode::from(code)
 }
 
-fn control(ns: Option<String>, config: Option<PathBuf>, request: up::control::Request) -> i32 {
+fn control(ns: Option<String>, config: Option<PathBuf>, request: up::control::Request) -> u8 {
     report(ops::namespace(ns, config.as_deref()).and_then(|ns| ops::request(&ns, request)))
 }
 
-fn report(result: Result<(), String>) -> i32 {
+fn report(result: Result<(), String>) -> u8 {
     match result {
         Ok(()) => 0,
         Err(e) => {
@@ -189,7 +189,7 @@ fn report(result: Result<(), String>) -> i32 {
     }
 }
 
-fn run_log_export(out_dir: PathBuf, logfile: PathBuf) -> i32 {
+fn run_log_export(out_dir: PathBuf, logfile: PathBuf) -> u8 {
     let file = match std::fs::File::open(&logfile) {
         Ok(f) => std::io::BufReader::new(f),
         Err(e) => {
@@ -216,7 +216,7 @@ fn run_log_export(out_dir: PathBuf, logfile: PathBuf) -> i32 {
     }
 }
 
-fn run_verify(config: Option<PathBuf>) -> i32 {
+fn run_verify(config: Option<PathBuf>) -> u8 {
     let path = horton_config::resolve_path(config.as_deref());
     let config = match horton_config::load(&path) {
         Ok(c) => c,

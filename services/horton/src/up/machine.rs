@@ -54,7 +54,7 @@ pub enum Exit {
 
 impl Exit {
     pub fn success(self) -> bool {
-        self == Exit::Code(horton_exit::OK)
+        self == Exit::Code(i32::from(horton_exit::OK))
     }
 
     /// The process refused to run and would refuse again: its config or
@@ -207,7 +207,7 @@ pub struct Stack {
     swap: Option<Swap>,
     swap_reply: Option<Reply>,
     shutdown: Option<Shutdown>,
-    exit_code: i32,
+    exit_code: u8,
     notes: Vec<Note>,
 }
 
@@ -418,7 +418,7 @@ impl Stack {
 
     /// Stops everything safely, one service at a time in [`STOP_ORDER`];
     /// the run ends with `exit_code` (a failure already recorded wins).
-    pub fn stop_all(&mut self, now: Duration, exit_code: i32, spawner: &mut impl Spawner) {
+    pub fn stop_all(&mut self, now: Duration, exit_code: u8, spawner: &mut impl Spawner) {
         if self.exit_code == horton_exit::OK {
             self.exit_code = exit_code;
         }
@@ -450,7 +450,7 @@ impl Stack {
     }
 
     /// `Some(exit code)` once a stop has finished: nothing runs any more.
-    pub fn finished(&self) -> Option<i32> {
+    pub fn finished(&self) -> Option<u8> {
         let sd = self.shutdown?;
         if sd.next < STOP_ORDER.len() || self.services.iter().any(|s| s.state.has_process()) {
             return None;
@@ -864,13 +864,7 @@ mod tests {
     fn rule_exit_78_refused_is_never_restarted_whatever_the_policy() {
         for name in ["controller", "trajectory", "logger"] {
             let (mut s, mut sp) = stack_with(|_, p| p.restart = RestartPolicy::Always);
-            exit(
-                &mut s,
-                &mut sp,
-                name,
-                Exit::Code(horton_exit::REFUSED),
-                ms(1000),
-            );
+            exit(&mut s, &mut sp, name, Exit::Code(78), ms(1000));
             run(&mut s, &mut sp, ms(1000), ms(10_000));
             assert_eq!(state(&s, name), State::Refused, "{name}");
             assert_eq!(sp.spawns_of(name), 0, "{name}");
@@ -881,13 +875,7 @@ mod tests {
     #[test]
     fn rule_exit_2_config_does_not_parse_is_never_restarted() {
         let (mut s, mut sp) = stack();
-        exit(
-            &mut s,
-            &mut sp,
-            "controller",
-            Exit::Code(horton_exit::BAD_CONFIG),
-            ms(1000),
-        );
+        exit(&mut s, &mut sp, "controller", Exit::Code(2), ms(1000));
         run(&mut s, &mut sp, ms(1000), ms(10_000));
         assert_eq!(state(&s, "controller"), State::Refused);
         assert_eq!(sp.spawns_of("controller"), 0);
@@ -929,13 +917,7 @@ mod tests {
     fn rule_fatal_exit_3_when_the_driver_supervisor_or_sim_refuses() {
         for name in FATAL_SERVICES {
             let (mut s, mut sp) = stack();
-            exit(
-                &mut s,
-                &mut sp,
-                name,
-                Exit::Code(horton_exit::REFUSED),
-                ms(500),
-            );
+            exit(&mut s, &mut sp, name, Exit::Code(78), ms(500));
             assert_eq!(state(&s, name), State::Refused);
             assert!(s.stopping(), "{name} refused: everything stops");
             finish(&mut s, &mut sp, ms(500));

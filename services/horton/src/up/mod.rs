@@ -76,7 +76,7 @@ fn absolute(p: &Path) -> PathBuf {
 }
 
 /// Loads and verifies the config: the exit code on failure, after printing why.
-pub fn load_verified(path: &Path) -> Result<Config, i32> {
+pub fn load_verified(path: &Path) -> Result<Config, u8> {
     let config = match horton_config::load(path) {
         Ok(c) => c,
         Err(e) => {
@@ -166,7 +166,7 @@ fn specs(config: &Config, args: &UpArgs, log_dir: &Path) -> Result<Vec<ServiceSp
     Ok(specs)
 }
 
-pub fn run(args: UpArgs) -> i32 {
+pub fn run(args: UpArgs) -> u8 {
     let config_path = absolute(&horton_config::resolve_path(args.config.as_deref()));
     let config = match load_verified(&config_path) {
         Ok(c) => c,
