@@ -13,6 +13,8 @@ use std::time::{Duration, Instant};
 
 pub use horton_sim::truth::{self, TruthRow};
 
+pub mod launcher;
+
 /// The repository root.
 pub fn repo_root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))

@@ -61,6 +61,7 @@ fn a_controller_that_always_crashes_hits_its_restart_cap() {
     );
 
     let truth_path = up.log_dir().join(truth::FILE_NAME);
+    let up_log_dir = up.log_dir();
     let output = up.wait(Duration::from_secs(60));
     let text = describe(&output);
     assert_eq!(
@@ -73,6 +74,28 @@ fn a_controller_that_always_crashes_hits_its_restart_cap() {
             .contains("controller ended (exit code 1) after 3 restarts"),
         "{text}"
     );
+    // The doubling backoff, from the launcher's words and from the fixture's
+    // own start times: 50, 100, 200 ms (backoff_max_s 0.2 caps the next).
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    let said: Vec<&str> = stdout
+        .lines()
+        .filter_map(|l| l.split("restarting in ").nth(1))
+        .collect();
+    assert_eq!(said, ["50 ms", "100 ms", "200 ms"], "{text}");
+    let starts = horton_system_tests::launcher::crash_controller_starts(&up_log_dir);
+    assert_eq!(starts.len(), 4, "one start and 3 restarts: {starts:?}");
+    let gaps_ms: Vec<f64> = starts
+        .windows(2)
+        .map(|w| (w[1] - w[0]) as f64 / 1e6)
+        .collect();
+    println!("crash_controller: starts {gaps_ms:.1?} ms apart (backoff 50, 100, 200 ms)");
+    for (gap, backoff) in gaps_ms.iter().zip([50.0, 100.0, 200.0]) {
+        // At least the backoff; at most one 20-ms tick and a process start later.
+        assert!(
+            *gap >= backoff && *gap < backoff + 150.0,
+            "restart {gap:.1} ms after the previous start, backoff {backoff} ms: {gaps_ms:?}"
+        );
+    }
     // Without a controller the supervisor sends zeros: the robot was never driven.
     let rows = truth::read(&truth_path).unwrap();
     assert!(rows.len() > 1000);
