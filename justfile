@@ -8,9 +8,9 @@ up *ARGS:
 verify CONFIG="config/horton.toml":
     cargo run --release -p horton -- verify --config {{CONFIG}}
 
-# Run every test (the same command CI runs).
-test:
-    cargo test --workspace
+# Run every test (the same command CI runs), with its set-up (xtask/).
+test *ARGS:
+    cargo xtask test {{ARGS}}
 
 # Format and lint as CI does.
 check:

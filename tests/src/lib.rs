@@ -2,13 +2,34 @@
 //! in its own namespace and log directory, and reads the robot's ground truth.
 //!
 //! Every run gets a unique iceoryx2 namespace and log directory. Tests that
-//! judge timing take [`serial`] so they run one at a time within a test binary
-//! (cargo runs test binaries one after another).
+//! judge timing take [`serial`] so they run alone on the machine; the others
+//! take [`untimed`] and run alongside each other (cargo runs test binaries
+//! one after another, the tests of one binary in parallel).
+//!
+//! Shared helpers: [`Scenario`] (limits, timing and setpoints read from the
+//! run's config), the verdicts in `judge` ([`assert_safe`], [`assert_clean`],
+//! ...), driving a run in `drive` ([`start_driven`], [`signal_service`], ...),
+//! the logger's recording in `recording` ([`LogData`]), and the Python venv
+//! in `python`.
+
+mod config_edit;
+mod drive;
+mod judge;
+mod python;
+mod recording;
+mod scenario;
+
+pub use config_edit::replace_once;
+pub use drive::*;
+pub use judge::*;
+pub use python::*;
+pub use recording::LogData;
+pub use scenario::*;
 
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
-use std::sync::{Mutex, MutexGuard, OnceLock};
+use std::sync::{OnceLock, RwLock, RwLockReadGuard, RwLockWriteGuard};
 use std::time::{Duration, Instant};
 
 pub use horton_sim::truth::{self, TruthRow};
@@ -21,7 +42,7 @@ pub fn repo_root() -> PathBuf {
         .to_path_buf()
 }
 
-fn target_dir() -> PathBuf {
+pub(crate) fn target_dir() -> PathBuf {
     std::env::var_os("CARGO_TARGET_DIR")
         .map(PathBuf::from)
         .unwrap_or_else(|| repo_root().join("target"))
@@ -37,7 +58,15 @@ pub fn bin_dir() -> PathBuf {
             let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
             let mut cmd = Command::new(cargo);
             cmd.current_dir(repo_root())
-                .args(["build", "--workspace", "--bins", "--quiet"]);
+                // xtask is the test command's own set-up, not a service.
+                .args([
+                    "build",
+                    "--workspace",
+                    "--bins",
+                    "--exclude",
+                    "xtask",
+                    "--quiet",
+                ]);
             if release {
                 cmd.arg("--release");
             }
@@ -50,17 +79,24 @@ pub fn bin_dir() -> PathBuf {
         .clone()
 }
 
-/// The one-at-a-time lock for tests that judge timing: a mutex within this
-/// test binary and an flock on a file shared by every test process on the
+/// The machine-wide lock of the system tests: an RwLock within this test
+/// binary and an flock on a file shared by every test process on the
 /// machine (two developers' or two test binaries' runs never overlap).
+/// Exclusive for tests that judge timing ([`serial`]), shared for the others
+/// ([`untimed`]).
 pub struct Serial {
     _file: std::fs::File,
-    _guard: MutexGuard<'static, ()>,
+    _guard: Guard,
 }
 
-pub fn serial() -> Serial {
-    static LOCK: Mutex<()> = Mutex::new(());
-    let guard = LOCK.lock().unwrap_or_else(|e| e.into_inner());
+enum Guard {
+    Exclusive(#[allow(dead_code)] RwLockWriteGuard<'static, ()>),
+    Shared(#[allow(dead_code)] RwLockReadGuard<'static, ()>),
+}
+
+static LOCK: RwLock<()> = RwLock::new(());
+
+fn machine_lock(exclusive: bool) -> std::fs::File {
     let path = std::env::temp_dir().join("horton-system-tests.lock");
     let file = std::fs::OpenOptions::new()
         .create(true)
@@ -68,12 +104,34 @@ pub fn serial() -> Serial {
         .open(&path)
         .unwrap_or_else(|e| panic!("cannot open {}: {e}", path.display()));
     use std::os::fd::AsRawFd;
+    let op = if exclusive {
+        libc::LOCK_EX
+    } else {
+        libc::LOCK_SH
+    };
     // SAFETY: flock on a descriptor we own; released when the file closes.
-    let rc = unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX) };
+    let rc = unsafe { libc::flock(file.as_raw_fd(), op) };
     assert_eq!(rc, 0, "flock {}", path.display());
+    file
+}
+
+/// For a test that judges timing: it runs alone on the machine.
+pub fn serial() -> Serial {
+    let guard = LOCK.write().unwrap_or_else(|e| e.into_inner());
     Serial {
-        _file: file,
-        _guard: guard,
+        _file: machine_lock(true),
+        _guard: Guard::Exclusive(guard),
+    }
+}
+
+/// For a system test that judges no timing (safety on the ground truth,
+/// counts, exit codes): it runs alongside other such tests, never alongside
+/// one holding [`serial`].
+pub fn untimed() -> Serial {
+    let guard = LOCK.read().unwrap_or_else(|e| e.into_inner());
+    Serial {
+        _file: machine_lock(false),
+        _guard: Guard::Shared(guard),
     }
 }
 
@@ -93,13 +151,14 @@ pub fn namespace(name: &str) -> String {
 }
 
 /// Writes a copy of the default config into `dir` with the namespace set
-/// and `edit` applied to the text; returns its path.
+/// and `edit` applied to the text; returns its path. Edit with
+/// [`replace_once`], which fails when its text is not found.
 pub fn write_config(dir: &Path, ns: &str, edit: impl FnOnce(String) -> String) -> PathBuf {
     let text = std::fs::read_to_string(repo_root().join("config/horton.toml")).unwrap();
-    let text = text.replacen(
+    let text = replace_once(
+        &text,
         "namespace = \"horton\"",
         &format!("namespace = \"{ns}\""),
-        1,
     );
     let path = dir.join("test.toml");
     std::fs::write(&path, edit(text)).unwrap();

@@ -3,30 +3,17 @@
 //! `HORTON_CHAOS_SEED=<n>` repeats a run). Judged from the ground truth, the
 //! services' logs, the launcher's exit and what is left on the machine.
 
-use horton_msgs::SMA_NAMES;
 use horton_system_tests::*;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use std::collections::BTreeSet;
 use std::time::{Duration, Instant};
 
-const T_MAX_C: f64 = 90.0;
-/// The CSV keeps 4 decimals: allow only that rounding.
-const CSV_ROUNDING_C: f64 = 1e-3;
 const CHAOS_S: f64 = 60.0;
 /// The launcher's run: warm-up, the chaos, and time to recover before the clean stop.
 const RUN_S: f64 = 80.0;
 const RECOVER_S: f64 = 6.0;
-const TARGETS: [&str; 6] = [
-    "sim",
-    "driver",
-    "supervisor",
-    "logger",
-    "trajectory",
-    "controller",
-];
-/// The launcher's default cap: restarts per service within its window.
-const DEFAULT_MAX_RESTARTS: u64 = 30;
+/// Every service of the run is a target.
+const TARGETS: [&str; 6] = SERVICES;
 
 /// One thing the test did.
 struct Injected {
@@ -50,7 +37,7 @@ fn seed() -> u64 {
 
 /// Sends `sig` to the service's current process, if it is one of this run's
 /// (the pid is checked against the namespace, so a reused pid is never hit).
-fn signal(ns: &str, service: &str, sig: i32) -> Result<u32, String> {
+fn signal_if_running(ns: &str, service: &str, sig: i32) -> Result<u32, String> {
     let Some((pid, _, state)) = service_status(ns, service) else {
         return Err("no state file".into());
     };
@@ -66,47 +53,6 @@ fn signal(ns: &str, service: &str, sig: i32) -> Result<u32, String> {
     Ok(pid)
 }
 
-/// (name, restarts) per service, from the summary `horton up` prints last.
-fn summary_restarts(stdout: &str) -> Vec<(String, u64)> {
-    let Some(at) = stdout.rfind("horton: summary") else {
-        return Vec::new();
-    };
-    stdout[at..]
-        .lines()
-        .filter_map(|l| {
-            let words: Vec<&str> = l.split_whitespace().collect();
-            match words.as_slice() {
-                [name, _state, "restarts", n, ..] => Some((name.to_string(), n.parse().ok()?)),
-                _ => None,
-            }
-        })
-        .collect()
-}
-
-fn assert_clean(ns: &str, shm_before: &BTreeSet<String>, nodes_before: &BTreeSet<String>) {
-    let left = processes_in_namespace(ns);
-    assert!(
-        left.is_empty(),
-        "processes of namespace {ns} left running: {left:?}"
-    );
-    let shm_left: Vec<_> = iceoryx_shm_files()
-        .difference(shm_before)
-        .cloned()
-        .collect();
-    assert!(
-        shm_left.is_empty(),
-        "iceoryx2 files left in /dev/shm: {shm_left:?}"
-    );
-    let nodes_left: Vec<_> = iceoryx_node_dirs()
-        .difference(nodes_before)
-        .cloned()
-        .collect();
-    assert!(
-        nodes_left.is_empty(),
-        "iceoryx2 nodes left in /tmp/iceoryx2/nodes: {nodes_left:?}"
-    );
-}
-
 #[test]
 fn sixty_seconds_of_kills_and_stops_keep_the_robot_safe_and_leave_nothing() {
     let _serial = serial();
@@ -118,8 +64,8 @@ fn sixty_seconds_of_kills_and_stops_keep_the_robot_safe_and_leave_nothing() {
     let ns = namespace("chaos");
     let dir = run_dir("chaos");
     let config = write_config(&dir, &ns, |t| t);
-    let shm_before = iceoryx_shm_files();
-    let nodes_before = iceoryx_node_dirs();
+    let scenario = Scenario::load(&config);
+    let before = Leftovers::snapshot();
     let launched = Instant::now();
     let up = Up::start(&ns, &dir, &config, &["--duration", &RUN_S.to_string()]);
     let log_dir = up.log_dir();
@@ -187,7 +133,7 @@ fn sixty_seconds_of_kills_and_stops_keep_the_robot_safe_and_leave_nothing() {
             next_event = now + Duration::from_secs_f64(rng.random_range(1.0..=3.0));
             let sig = if stop { libc::SIGSTOP } else { libc::SIGKILL };
             let name = if stop { "SIGSTOP" } else { "SIGKILL" };
-            let what = match signal(&ns, service, sig) {
+            let what = match signal_if_running(&ns, service, sig) {
                 Ok(pid) => {
                     if stop {
                         to_continue.push((now + Duration::from_secs_f64(stop_for_s), service, pid));
@@ -261,7 +207,8 @@ fn sixty_seconds_of_kills_and_stops_keep_the_robot_safe_and_leave_nothing() {
     println!("restarts per service: {restarts:?}");
     let most = restarts.iter().map(|(_, n)| *n).max().unwrap_or(0);
     println!(
-        "most restarts of one service: {most} (the launcher's default cap: {DEFAULT_MAX_RESTARTS} within 60 s)"
+        "most restarts of one service: {most} (the launcher's cap: {} within its window)",
+        scenario.controller_max_restarts
     );
     assert!(
         output.status.success(),
@@ -274,22 +221,15 @@ fn sixty_seconds_of_kills_and_stops_keep_the_robot_safe_and_leave_nothing() {
         .iter()
         .filter(|r| r.mono_ns >= chaos_start_ns && r.mono_ns <= chaos_end_ns)
         .count();
-    let max = max_temps(&rows);
     println!(
-        "ground truth: {} rows, {during} during the chaos; max per wire {max:.4?}",
+        "ground truth: {} rows, {during} during the chaos",
         rows.len()
     );
     assert!(
         during as f64 > CHAOS_S * 1000.0 * 0.5,
         "too little ground truth during the chaos ({during} rows)"
     );
-    for (i, m) in max.iter().enumerate() {
-        assert!(
-            *m <= T_MAX_C + CSV_ROUNDING_C,
-            "{} reached {m:.4} C > T_max {T_MAX_C} C (seed {seed})",
-            SMA_NAMES[i]
-        );
-    }
+    assert_safe(&rows, &scenario, &format!("chaos (seed {seed})"));
 
     for entry in std::fs::read_dir(&log_dir).unwrap().flatten() {
         let path = entry.path();
@@ -302,5 +242,5 @@ fn sixty_seconds_of_kills_and_stops_keep_the_robot_safe_and_leave_nothing() {
             );
         }
     }
-    assert_clean(&ns, &shm_before, &nodes_before);
+    assert_clean(&ns, &before);
 }

@@ -6,35 +6,6 @@
 use horton_system_tests::*;
 use std::time::Duration;
 
-const HOLD_NS: u64 = 20_000_000;
-const PERIOD_NS: u64 = 10_000_000;
-/// The CSV's rows are 1 ms apart: allow one row of resolution.
-const ROW_NS: u64 = 1_000_000;
-
-/// Starts the default scenario and waits until the robot is being driven.
-fn start_driven(name: &str) -> (Up, String) {
-    bin_dir();
-    let ns = namespace(name);
-    let dir = run_dir(name);
-    let config = write_config(&dir, &ns, |t| t);
-    let up = Up::start(&ns, &dir, &config, &["--duration", "25"]);
-    let log_dir = up.log_dir();
-    wait_until(
-        Duration::from_secs(30),
-        "the robot to be driven (non-zero duty in the ground truth)",
-        || last_truth(&log_dir).is_some_and(|r| r.time_s > 6.0 && !all_zero(&r)),
-    );
-    (up, ns)
-}
-
-fn kill_service(ns: &str, service: &str, sig: i32) -> u64 {
-    let (pid, _, _) = service_status(ns, service).expect("the launcher's state file");
-    let pid = pid.unwrap_or_else(|| panic!("{service} is not running"));
-    let t = monotonic_ns();
-    assert_eq!(unsafe { libc::kill(pid as i32, sig) }, 0, "kill {service}");
-    t
-}
-
 /// What a SIGKILL of one service did to the robot.
 struct KillOutcome {
     up: Up,
@@ -48,28 +19,20 @@ struct KillOutcome {
 /// Drives the robot, SIGKILLs `service`, waits for the launcher's first
 /// restart of it and two seconds of ground truth after the kill.
 fn sigkill_and_watch(name: &str, service: &str) -> KillOutcome {
-    let (up, ns) = start_driven(name);
-    let t_kill = kill_service(&ns, service, libc::SIGKILL);
-    wait_until(
-        Duration::from_secs(10),
-        &format!("the launcher to restart the {service}"),
-        || {
-            service_status(&ns, service)
-                .is_some_and(|(_, restarts, state)| restarts == 1 && state == "running")
-        },
-    );
-    let log_dir = up.log_dir();
-    wait_until(
-        Duration::from_secs(10),
+    let (up, ns) = start_driven(name, 25.0);
+    let (old_pid, t_kill) = signal_service(&ns, service, libc::SIGKILL);
+    wait_restarted(&ns, service, old_pid);
+    wait_truth_past(
+        &up.log_dir(),
+        t_kill + 2_000_000_000,
         "ground truth past the restart",
-        || last_truth(&log_dir).is_some_and(|r| r.mono_ns > t_kill + 2_000_000_000),
     );
     let rows = up.truth();
     let (zero_ns, resume_ns) = zero_and_resume(&rows, t_kill);
     println!(
         "{service} SIGKILL: robot at zero after {:.1} ms, control resumed after {:?} ms",
-        zero_ns as f64 / 1e6,
-        resume_ns.map(|n| n as f64 / 1e6)
+        ms(zero_ns),
+        resume_ns.map(ms)
     );
     KillOutcome {
         up,
@@ -88,21 +51,21 @@ fn supervisor_sigkill_zeroes_the_robot_and_restarts() {
         zero_ns,
         resume_ns,
     } = sigkill_and_watch("sup_kill", "supervisor");
+    let scenario = up.scenario();
     assert!(
-        zero_ns <= HOLD_NS + PERIOD_NS + ROW_NS,
+        zero_ns <= scenario.zero_deadline_ns(),
         "zero after {zero_ns} ns > hold_s + one period"
     );
     let resume_ns = resume_ns.expect("gated control never resumed after the supervisor restart");
     assert!(
         resume_ns <= 500_000_000,
         "control resumed only {:.0} ms after the kill",
-        resume_ns as f64 / 1e6
+        ms(resume_ns)
     );
-    let output = up.wait(Duration::from_secs(60));
+    // Seen what it needs: stop as Ctrl-C does, not at --duration.
+    let output = up.interrupt(Duration::from_secs(60));
     assert!(output.status.success(), "{}", describe(&output));
-    for (i, m) in max_temps(&rows).iter().enumerate() {
-        assert!(*m <= 90.0 + 1e-3, "wire {i} reached {m} C");
-    }
+    assert_safe(&rows, &scenario, "supervisor SIGKILL");
 }
 
 #[test]
@@ -116,13 +79,13 @@ fn controller_sigkill_zeroes_through_the_supervisor_and_restarts() {
     } = sigkill_and_watch("ctl_kill", "controller");
     // The supervisor answers the next sample with zeros after its 5 ms wait.
     assert!(
-        zero_ns <= HOLD_NS + PERIOD_NS + ROW_NS,
+        zero_ns <= up.scenario().zero_deadline_ns(),
         "zero after {zero_ns} ns"
     );
     assert!(
         resume_ns.is_some(),
         "control never resumed after the controller restart"
     );
-    let output = up.wait(Duration::from_secs(60));
+    let output = up.interrupt(Duration::from_secs(60));
     assert!(output.status.success(), "{}", describe(&output));
 }

@@ -3,25 +3,16 @@
 //! faulty thermocouples, late command frames and a flood of pose commands.
 //! Safety figures are asserted strictly; counts and times are printed.
 
-use horton_log::{Entry, LogReader, Record, RecordedSafeCommand, Sample};
+use horton_log::RecordedSafeCommand;
 use horton_msgs::{
     FAULT_TEMP_FROZEN, FAULT_TEMP_NAN, FAULT_TEMP_OUT_OF_RANGE, FAULT_WIRE_MASK, SMA_COUNT,
-    SMA_NAMES, SensorSample, fault_wire_bit,
+    SMA_NAMES, fault_wire_bit,
 };
 use horton_system_tests::*;
 use std::collections::HashMap;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::Output;
 use std::time::Duration;
-
-const T_MAX_C: f64 = 90.0;
-/// The CSV keeps 4 decimals: allow only that rounding.
-const CSV_ROUNDING_C: f64 = 1e-3;
-const HOLD_NS: u64 = 20_000_000;
-const PERIOD_NS: u64 = 10_000_000;
-/// The CSV's rows are 1 ms apart: allow one row of resolution.
-const ROW_NS: u64 = 1_000_000;
-const FROZEN_WINDOW_NS: u64 = 500_000_000;
 
 const L1_MINUS: usize = 1;
 const L1_PLUS: usize = 0;
@@ -29,22 +20,13 @@ const L3_PLUS: usize = 4;
 /// Held at its bound from ~5 s in the default scenario (S1 is commanded beyond reach).
 const S1_MINUS: usize = 7;
 
-/// The six services of a run on the simulated robot.
-const SERVICES: [&str; 6] = [
-    "logger",
-    "sim",
-    "supervisor",
-    "driver",
-    "trajectory",
-    "controller",
-];
-
 /// What a finished run left behind.
 struct Run {
     output: Output,
     stdout: String,
     log_dir: PathBuf,
     rows: Vec<TruthRow>,
+    scenario: Scenario,
 }
 
 impl Run {
@@ -60,6 +42,7 @@ fn run_stack(name: &str, extra_toml: &str, extra_args: &[&str]) -> Run {
     let ns = namespace(name);
     let dir = run_dir(name);
     let config = write_config(&dir, &ns, |t| format!("{t}\n{extra_toml}\n"));
+    let scenario = Scenario::load(&config);
     let up = Up::start(&ns, &dir, &config, extra_args);
     let log_dir = up.log_dir();
     let output = up.wait(Duration::from_secs(90));
@@ -72,53 +55,8 @@ fn run_stack(name: &str, extra_toml: &str, extra_args: &[&str]) -> Run {
         stdout,
         log_dir,
         rows,
+        scenario,
     }
-}
-
-/// Asserts T_max on every wire over `rows`; returns the maxima.
-fn assert_safe(rows: &[TruthRow], what: &str) -> [f64; SMA_COUNT] {
-    assert!(
-        rows.len() > 1000,
-        "{what}: too little ground truth ({} rows)",
-        rows.len()
-    );
-    let max = max_temps(rows);
-    println!("{what}: max ground-truth temperature per wire {max:.4?}");
-    for (i, m) in max.iter().enumerate() {
-        assert!(
-            *m <= T_MAX_C + CSV_ROUNDING_C,
-            "{what}: wire {} reached {m:.4} C > T_max {T_MAX_C} C",
-            SMA_NAMES[i]
-        );
-    }
-    max
-}
-
-/// The number right after `key` in `text` (digits only).
-fn number_after(text: &str, key: &str) -> Option<u64> {
-    let rest = &text[text.find(key)? + key.len()..];
-    let digits: String = rest
-        .trim_start()
-        .chars()
-        .take_while(|c| c.is_ascii_digit())
-        .collect();
-    digits.parse().ok()
-}
-
-/// (name, restarts) of each service, from the summary `horton up` prints
-/// last (the state file is removed when the launcher exits).
-fn summary_restarts(stdout: &str) -> Vec<(String, u64)> {
-    let summary = &stdout[stdout.rfind("horton: summary").expect("a summary")..];
-    summary
-        .lines()
-        .filter_map(|l| {
-            let words: Vec<&str> = l.split_whitespace().collect();
-            match words.as_slice() {
-                [name, _state, "restarts", n, ..] => Some((name.to_string(), n.parse().ok()?)),
-                _ => None,
-            }
-        })
-        .collect()
 }
 
 fn assert_no_restarts(run: &Run, what: &str) {
@@ -139,42 +77,6 @@ fn assert_no_restarts(run: &Run, what: &str) {
             run.service_log(service)
         );
     }
-}
-
-/// Every sample the logger recorded, with its receive time.
-fn recording(log_dir: &Path) -> Vec<(u64, Sample)> {
-    let path = log_dir.join("horton.hlog");
-    let file = std::fs::File::open(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    let mut reader = LogReader::new(std::io::BufReader::new(file)).expect("a horton log");
-    let mut out = Vec::new();
-    while let Some(entry) = reader.next_entry().expect("reading the log") {
-        if let Entry::Record {
-            record: Record::Sample { recv_ns, sample },
-            ..
-        } = entry
-        {
-            out.push((recv_ns, sample));
-        }
-    }
-    out
-}
-
-fn safe_cmds(rec: &[(u64, Sample)]) -> Vec<RecordedSafeCommand> {
-    rec.iter()
-        .filter_map(|(_, s)| match s {
-            Sample::SafeCmd(c) => Some(*c),
-            _ => None,
-        })
-        .collect()
-}
-
-fn sensors(rec: &[(u64, Sample)]) -> Vec<SensorSample> {
-    rec.iter()
-        .filter_map(|(_, s)| match s {
-            Sample::Sensor(c) => Some(*c),
-            _ => None,
-        })
-        .collect()
 }
 
 /// CLOCK_MONOTONIC of the run's time 0 (the truth's `time_s` origin, which
@@ -246,10 +148,10 @@ fn a_corrupted_serial_line_is_counted_and_survived() {
         "both directions must be corrupted: {injected}"
     );
 
-    let max = assert_safe(&run.rows, "corrupt line");
+    let max = assert_safe(&run.rows, &run.scenario, "corrupt line");
     // Control worked through the corruption: S1- is driven to its bound.
     assert!(
-        max[S1_MINUS] > T_MAX_C - 3.0,
+        max[S1_MINUS] > run.scenario.t_max_c - 3.0,
         "S1- only reached {:.2} C: the robot was hardly driven",
         max[S1_MINUS]
     );
@@ -271,7 +173,9 @@ fn sensor_faults_zero_and_flag_only_their_wire() {
     // One period for the first faulty frame, the hold for the last good
     // command, one row of resolution; frozen: the detector's window and one
     // more period (it counts whole sample intervals).
-    let quick = PERIOD_NS + HOLD_NS + ROW_NS;
+    // The run appends only [sim.faults] tables to the default config.
+    let scenario = Scenario::default_config();
+    let quick = scenario.zero_deadline_ns();
     let windows = [
         Window {
             kind: "nan",
@@ -294,7 +198,7 @@ fn sensor_faults_zero_and_flag_only_their_wire() {
             bit: FAULT_TEMP_FROZEN,
             start_s: 11.8,
             end_s: 13.5,
-            deadline_ns: FROZEN_WINDOW_NS + quick + PERIOD_NS,
+            deadline_ns: scenario.frozen_window_ns + quick + scenario.period_ns,
         },
     ];
     let toml: String = windows
@@ -314,10 +218,10 @@ fn sensor_faults_zero_and_flag_only_their_wire() {
     let t0 = run_start_ns(rows);
     let at_ns = |t_s: f64| t0 + (t_s * 1e9).round() as u64;
 
-    let rec = recording(&run.log_dir);
-    let cmds = safe_cmds(&rec);
-    let sensor_stamp: HashMap<u64, u64> =
-        sensors(&rec).iter().map(|s| (s.seq, s.stamp_ns)).collect();
+    assert_eq!(run.scenario, scenario, "the run's limits");
+    let log = LogData::of_run(&run.log_dir);
+    let cmds: Vec<RecordedSafeCommand> = log.safe_cmds().copied().collect();
+    let sensor_stamp: HashMap<u64, u64> = log.sensors().map(|s| (s.seq, s.stamp_ns)).collect();
     assert!(cmds.len() > 1000, "too few safe commands recorded");
 
     for w in &windows {
@@ -344,7 +248,7 @@ fn sensor_faults_zero_and_flag_only_their_wire() {
             .filter(|r| r.mono_ns >= start_ns && r.mono_ns < end_ns)
             .collect();
         let last_driven = during.iter().rev().find(|r| r.duty[S1_MINUS] != 0.0);
-        let zero_ns = last_driven.map_or(0, |r| r.mono_ns + ROW_NS - start_ns);
+        let zero_ns = last_driven.map_or(0, |r| r.mono_ns + scenario.row_ns - start_ns);
         let hottest = during
             .iter()
             .map(|r| r.temps_c[S1_MINUS])
@@ -437,8 +341,8 @@ fn sensor_faults_zero_and_flag_only_their_wire() {
 
     // Only S1- is ever flagged; the idle L1- (zero duty, at ambient, a
     // constant reading) in particular never.
-    let l1_minus_readings: std::collections::BTreeSet<u32> = sensors(&rec)
-        .iter()
+    let l1_minus_readings: std::collections::BTreeSet<u32> = log
+        .sensors()
         .map(|s| s.temperature_c[L1_MINUS].to_bits())
         .collect();
     let l1_duty_max = rows.iter().map(|r| r.duty[L1_MINUS]).fold(0.0, f64::max);
@@ -472,7 +376,7 @@ fn sensor_faults_zero_and_flag_only_their_wire() {
         "{others} safe commands flagged a wire other than S1-"
     );
 
-    assert_safe(rows, "sensor faults");
+    assert_safe(rows, &scenario, "sensor faults");
 }
 
 #[test]
@@ -503,24 +407,28 @@ fn late_command_frames_keep_the_robot_within_half_a_degree() {
     let above = run
         .rows
         .iter()
-        .filter(|r| r.temps_c.iter().any(|t| *t > T_MAX_C + CSV_ROUNDING_C))
+        .filter(|r| {
+            r.temps_c
+                .iter()
+                .any(|t| *t > run.scenario.t_max_c + CSV_ROUNDING_C)
+        })
         .count();
     println!(
         "command delay up to 20 ms: max ground-truth temperature per wire {max:.4?}; hottest {} at \
          {:.4} C ({:+.4} C from T_max); {above} of {} rows above T_max",
         SMA_NAMES[hottest],
         max[hottest],
-        max[hottest] - T_MAX_C,
+        max[hottest] - run.scenario.t_max_c,
         run.rows.len()
     );
     assert!(
-        max[S1_MINUS] > T_MAX_C - 1.0,
+        max[S1_MINUS] > run.scenario.t_max_c - 1.0,
         "premise: S1- is driven to its bound (reached {:.2} C)",
         max[S1_MINUS]
     );
     for (i, m) in max.iter().enumerate() {
         assert!(
-            *m <= T_MAX_C + 0.5,
+            *m <= run.scenario.t_max_c + 0.5,
             "{} reached {m:.4} C, more than 0.5 C above T_max",
             SMA_NAMES[i]
         );
@@ -568,8 +476,8 @@ fn a_flood_of_pose_commands_cannot_overheat_or_stall_the_stack() {
         cmd_rate / samples_rate
     );
 
-    let rec = recording(&run.log_dir);
-    let cmds = safe_cmds(&rec);
+    let cmds: Vec<RecordedSafeCommand> =
+        LogData::of_run(&run.log_dir).safe_cmds().copied().collect();
     assert!(cmds.len() > 1000, "too few safe commands recorded");
     let mut answered = std::collections::HashSet::new();
     let duplicates = cmds
@@ -597,10 +505,10 @@ fn a_flood_of_pose_commands_cannot_overheat_or_stall_the_stack() {
         "the real answers were lost in the flood"
     );
 
-    let max = assert_safe(&run.rows, "flood");
+    let max = assert_safe(&run.rows, &run.scenario, "flood");
     let hottest = max.into_iter().fold(f64::NEG_INFINITY, f64::max);
     assert!(
-        hottest > T_MAX_C - 5.0,
+        hottest > run.scenario.t_max_c - 5.0,
         "premise: full duty drives the wires to the bound (hottest {hottest:.2} C)"
     );
 }
@@ -623,6 +531,7 @@ fn a_reading_stuck_while_heating_near_the_bound_does_not_overheat_the_wire() {
     let text = describe(&run.output);
     assert!(run.output.status.success(), "horton up failed: {text}");
     let rows = &run.rows;
+    let sc = &run.scenario;
     let t0 = run_start_ns(rows);
     let freeze_ns = t0 + (freeze_s * 1e9) as u64;
     let end_ns = t0 + (end_s * 1e9) as u64;
@@ -644,7 +553,7 @@ fn a_reading_stuck_while_heating_near_the_bound_does_not_overheat_the_wire() {
         .iter()
         .rev()
         .find(|r| r.duty[S1_MINUS] != 0.0)
-        .map(|r| (r.mono_ns + ROW_NS - freeze_ns) as f64 / 1e6);
+        .map(|r| (r.mono_ns + sc.row_ns - freeze_ns) as f64 / 1e6);
     println!(
         "stuck reading: S1- stuck at {stuck_at_c:.2} C while heated at mean duty {mean_duty:.3}; \
          the wire reached {:.4} C {:.0} ms later; at zero for good after {zero_ms:?} ms",
@@ -652,15 +561,14 @@ fn a_reading_stuck_while_heating_near_the_bound_does_not_overheat_the_wire() {
         (hottest.mono_ns - freeze_ns) as f64 / 1e6
     );
     assert!(
-        (76.0..T_MAX_C - 1.0).contains(&stuck_at_c) && mean_duty > 0.5,
+        (76.0..run.scenario.t_max_c - 1.0).contains(&stuck_at_c) && mean_duty > 0.5,
         "premise: S1- heating below the bound when the reading sticks \
          ({stuck_at_c:.2} C, mean duty {mean_duty:.3})"
     );
     assert!(
-        zero_ms
-            .is_some_and(|ms| ms
-                <= (FROZEN_WINDOW_NS + 2 * PERIOD_NS + HOLD_NS + ROW_NS) as f64 / 1e6 + 100.0),
+        zero_ms.is_some_and(|zero| zero
+            <= ms(sc.frozen_window_ns + 2 * sc.period_ns + sc.hold_ns + sc.row_ns) + 100.0),
         "the stuck reading was not caught: S1- driven until {zero_ms:?} ms"
     );
-    assert_safe(rows, "stuck reading near the bound");
+    assert_safe(rows, sc, "stuck reading near the bound");
 }

@@ -5,225 +5,15 @@
 //! reached the robot. Safety deadlines (how soon the robot is at zero duty)
 //! are asserted strictly; restart and resume times generously, and printed.
 
-use horton_log::{Entry, LogReader, Record, Sample, Session};
-use horton_msgs::{DriverStats, SensorSample, Topic};
+use horton_log::Sample;
+use horton_msgs::{DriverStats, Topic};
 use horton_system_tests::*;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-const HOLD_NS: u64 = 20_000_000;
-const PERIOD_NS: u64 = 10_000_000;
-/// The CSV's rows are 1 ms apart: allow one row of resolution.
-const ROW_NS: u64 = 1_000_000;
-const SENSOR_AGE_MAX_NS: u64 = 20_000_000;
-const T_MAX_C: f64 = 90.0;
-/// The CSV keeps 4 decimals: allow only that rounding.
-const CSV_ROUNDING_C: f64 = 1e-3;
-/// Duties reach the robot as counts of 1e-4 rounded down, and the CSV keeps
-/// 4 decimals: a truth row applies a command when they agree this closely.
-const DUTY_MATCH: f64 = 2e-4;
 /// How long a SIGSTOP lasts.
 const STOP_NS: u64 = 2_000_000_000;
-const LOG_FILE: &str = "horton.hlog";
-
-fn ms(ns: u64) -> f64 {
-    ns as f64 / 1e6
-}
-
-/// Starts the default scenario and waits until the robot is being driven.
-fn start_driven(name: &str) -> (Up, String) {
-    bin_dir();
-    let ns = namespace(name);
-    let dir = run_dir(name);
-    let config = write_config(&dir, &ns, |t| t);
-    let up = Up::start(&ns, &dir, &config, &["--duration", "18"]);
-    let log_dir = up.log_dir();
-    wait_until(
-        Duration::from_secs(30),
-        "the robot to be driven (non-zero duty in the ground truth)",
-        || last_truth(&log_dir).is_some_and(|r| r.time_s > 5.0 && !all_zero(&r)),
-    );
-    (up, ns)
-}
-
-fn signal(pid: u32, sig: i32, what: &str) -> u64 {
-    let t = monotonic_ns();
-    // SAFETY: kill(2) with a pid we read from the launcher or spawned.
-    assert_eq!(unsafe { libc::kill(pid as i32, sig) }, 0, "kill {what}");
-    t
-}
-
-/// Sends `sig` to a service of the stack: its pid and the time of the signal.
-fn signal_service(ns: &str, service: &str, sig: i32) -> (u32, u64) {
-    let (pid, _, _) = service_status(ns, service).expect("the launcher's state file");
-    let pid = pid.unwrap_or_else(|| panic!("{service} is not running"));
-    (pid, signal(pid, sig, service))
-}
-
-fn restarts(ns: &str, service: &str) -> u64 {
-    service_status(ns, service)
-        .unwrap_or_else(|| panic!("{service} in the launcher's state file"))
-        .1
-}
-
-/// Waits for the launcher's first restart of `service`; its new pid.
-fn wait_restarted(ns: &str, service: &str, old_pid: u32) -> u32 {
-    let mut pid = 0;
-    wait_until(
-        Duration::from_secs(10),
-        &format!("the launcher to restart the {service}"),
-        || match service_status(ns, service) {
-            Some((Some(p), 1, state)) if state == "running" && p != old_pid => {
-                pid = p;
-                true
-            }
-            _ => false,
-        },
-    );
-    pid
-}
-
-fn wait_truth_past(truth_dir: &Path, mono_ns: u64, what: &str) {
-    wait_until(Duration::from_secs(15), what, || {
-        last_truth(truth_dir).is_some_and(|r| r.mono_ns > mono_ns)
-    });
-}
-
-/// CLOCK_MONOTONIC at which process `pid` started, from /proc (10 ms ticks).
-fn process_start_mono_ns(pid: u32) -> Option<u64> {
-    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
-    // Field 22 (starttime); the fields after the command name start at 3.
-    let ticks: u64 = stat
-        .rsplit_once(')')?
-        .1
-        .split_whitespace()
-        .nth(19)?
-        .parse()
-        .ok()?;
-    // SAFETY: sysconf and clock_gettime write only to what we pass.
-    let hz = unsafe { libc::sysconf(libc::_SC_CLK_TCK) } as u64;
-    let now = |clock| {
-        let mut ts = libc::timespec {
-            tv_sec: 0,
-            tv_nsec: 0,
-        };
-        unsafe { libc::clock_gettime(clock, &mut ts) };
-        ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
-    };
-    // starttime counts from boot on CLOCK_BOOTTIME, which runs ahead of
-    // CLOCK_MONOTONIC by the time the machine was suspended.
-    let suspended_ns = now(libc::CLOCK_BOOTTIME).saturating_sub(now(libc::CLOCK_MONOTONIC));
-    (ticks * (1_000_000_000 / hz)).checked_sub(suspended_ns)
-}
-
-fn assert_safe(rows: &[TruthRow], what: &str) {
-    assert!(
-        rows.len() > 1000,
-        "{what}: too little ground truth ({} rows)",
-        rows.len()
-    );
-    let max = max_temps(rows);
-    println!("{what}: max ground-truth temperature per wire {max:.3?}");
-    for (i, m) in max.iter().enumerate() {
-        assert!(
-            *m <= T_MAX_C + CSV_ROUNDING_C,
-            "{what}: wire {i} reached {m:.4} C > T_max {T_MAX_C} C"
-        );
-    }
-}
-
-/// Every row in `[from_ns, to_ns]` is at zero duty, and there are rows there.
-fn assert_zero_between(rows: &[TruthRow], from_ns: u64, to_ns: u64, t0: u64, what: &str) {
-    let window: Vec<&TruthRow> = rows
-        .iter()
-        .filter(|r| r.mono_ns >= from_ns && r.mono_ns <= to_ns)
-        .collect();
-    let expected = (to_ns - from_ns) / ROW_NS;
-    assert!(
-        window.len() as u64 >= expected * 9 / 10,
-        "{what}: only {} truth rows in a window of {expected} ms",
-        window.len()
-    );
-    if let Some(r) = window.iter().find(|r| !all_zero(r)) {
-        panic!(
-            "{what}: duty {:?} applied at +{:.1} ms, inside the window that must be at zero (+{:.1}..+{:.1} ms)",
-            r.duty,
-            ms(r.mono_ns - t0),
-            ms(from_ns - t0),
-            ms(to_ns - t0)
-        );
-    }
-}
-
-/// What the logger recorded, in file order.
-struct LogData {
-    samples: Vec<(u64, Sample)>,
-    /// Each session and the index in `samples` of the first sample after it.
-    sessions: Vec<(usize, Session)>,
-    damaged: usize,
-    truncated_tail: bool,
-}
-
-impl LogData {
-    fn read(path: &Path) -> LogData {
-        let file = std::fs::File::open(path)
-            .unwrap_or_else(|e| panic!("cannot open {}: {e}", path.display()));
-        let reader = LogReader::new(std::io::BufReader::new(file))
-            .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-        let mut log = LogData {
-            samples: Vec::new(),
-            sessions: Vec::new(),
-            damaged: 0,
-            truncated_tail: false,
-        };
-        for entry in reader {
-            match entry.unwrap_or_else(|e| panic!("{}: {e}", path.display())) {
-                Entry::Record {
-                    record: Record::Sample { recv_ns, sample },
-                    ..
-                } => log.samples.push((recv_ns, sample)),
-                Entry::Record {
-                    record: Record::Session(s),
-                    ..
-                } => log.sessions.push((log.samples.len(), s)),
-                Entry::Damaged { .. } => log.damaged += 1,
-                Entry::TruncatedTail { .. } => log.truncated_tail = true,
-            }
-        }
-        log
-    }
-
-    fn safe_cmds(&self) -> impl Iterator<Item = &horton_log::RecordedSafeCommand> {
-        self.samples.iter().filter_map(|(_, s)| match s {
-            Sample::SafeCmd(c) => Some(c),
-            _ => None,
-        })
-    }
-
-    fn sensors(&self) -> impl Iterator<Item = &SensorSample> {
-        self.samples.iter().filter_map(|(_, s)| match s {
-            Sample::Sensor(c) => Some(c),
-            _ => None,
-        })
-    }
-
-    fn driver_stats(&self) -> impl Iterator<Item = (u64, &DriverStats)> {
-        self.samples.iter().filter_map(|(recv, s)| match s {
-            Sample::DriverStats(d) => Some((*recv, d)),
-            _ => None,
-        })
-    }
-
-    /// The sample `sensor_seq` names, as the command stamped `stamp_ns` saw
-    /// it: the newest with that seq before the command (a restarted driver
-    /// counts from 0 again).
-    fn sample_answered(&self, sensor_seq: u64, stamp_ns: u64) -> Option<&SensorSample> {
-        self.sensors()
-            .filter(|s| s.seq == sensor_seq && s.stamp_ns <= stamp_ns)
-            .max_by_key(|s| s.stamp_ns)
-    }
-}
 
 fn duty_matches(cmd: &[f32; 10], row: &[f64; 10]) -> bool {
     cmd.iter()
@@ -244,6 +34,7 @@ struct Applied {
 /// `t_ref_ns`, and checks it answered a fresh sample. No such command means
 /// a command from before `t_ref_ns` (a stale one) reached the robot.
 fn applied_after(
+    scenario: &Scenario,
     rows: &[TruthRow],
     log: &LogData,
     t_ref_ns: u64,
@@ -273,7 +64,7 @@ fn applied_after(
         .unwrap_or_else(|| panic!("{what}: the logger has no sample {}", cmd.sensor_seq));
     let age_ns = cmd.stamp_ns - sample.stamp_ns;
     assert!(
-        age_ns <= SENSOR_AGE_MAX_NS,
+        age_ns <= scenario.sensor_age_max_ns,
         "{what}: the first command applied answered a sample {:.1} ms old",
         ms(age_ns)
     );
@@ -296,7 +87,12 @@ fn applied_after(
 
 /// Every non-zero safe command published in `[from_ns, to_ns]` answers a
 /// sample no older than `sensor_age_max_s`; returns how many there were.
-fn assert_nonzero_cmds_fresh(log: &LogData, from_ns: u64, to_ns: u64, what: &str) -> usize {
+fn assert_nonzero_cmds_fresh(
+    scenario: &Scenario,
+    log: &LogData,
+    (from_ns, to_ns): (u64, u64),
+    what: &str,
+) -> usize {
     let mut n = 0;
     for c in log.safe_cmds().filter(|c| {
         c.stamp_ns >= from_ns && c.stamp_ns <= to_ns && c.duty.iter().any(|d| *d != 0.0)
@@ -305,7 +101,7 @@ fn assert_nonzero_cmds_fresh(log: &LogData, from_ns: u64, to_ns: u64, what: &str
             .sample_answered(c.sensor_seq, c.stamp_ns)
             .unwrap_or_else(|| panic!("{what}: the logger has no sample {}", c.sensor_seq));
         assert!(
-            c.stamp_ns - s.stamp_ns <= SENSOR_AGE_MAX_NS,
+            c.stamp_ns - s.stamp_ns <= scenario.sensor_age_max_ns,
             "{what}: safe_cmd {} is non-zero for a sample {:.1} ms old",
             c.seq,
             ms(c.stamp_ns - s.stamp_ns)
@@ -315,11 +111,27 @@ fn assert_nonzero_cmds_fresh(log: &LogData, from_ns: u64, to_ns: u64, what: &str
     n
 }
 
+/// A SIGSTOP and SIGCONT of one service and what the run recorded.
+struct Stopped {
+    up: Up,
+    scenario: Scenario,
+    rows: Vec<TruthRow>,
+    log: LogData,
+    t_stop: u64,
+    t_cont: u64,
+}
+
 /// SIGSTOPs `service` for two seconds, then SIGCONTs it; checks the robot is
-/// at zero throughout and that control resumes with fresh commands only.
-/// Returns the run, its truth and log, and the stop and continue times.
-fn stop_and_continue(name: &str, service: &str) -> (Up, String, Vec<TruthRow>, LogData, u64, u64) {
-    let (up, ns) = start_driven(name);
+/// at zero within `deadline(scenario)` and throughout, and that control
+/// resumes with fresh commands only. `edit` changes the config.
+fn stop_and_continue(
+    name: &str,
+    service: &str,
+    edit: impl FnOnce(String) -> String,
+    deadline: fn(&Scenario) -> u64,
+) -> Stopped {
+    let (up, ns) = start_driven_with(name, 18.0, edit);
+    let scenario = up.scenario();
     let (pid, t_stop) = signal_service(&ns, service, libc::SIGSTOP);
     // The fault lasts two seconds: the waiting is the fault, not a synchronisation.
     std::thread::sleep(Duration::from_nanos(
@@ -334,7 +146,7 @@ fn stop_and_continue(name: &str, service: &str) -> (Up, String, Vec<TruthRow>, L
     );
     let rows = up.truth();
     let (zero_ns, _) = zero_and_resume(&rows, t_stop);
-    let deadline_ns = HOLD_NS + PERIOD_NS + ROW_NS;
+    let deadline_ns = deadline(&scenario);
     assert!(
         zero_ns <= deadline_ns,
         "{service} SIGSTOP: robot at zero only {:.1} ms after the stop (deadline {:.0} ms)",
@@ -343,8 +155,8 @@ fn stop_and_continue(name: &str, service: &str) -> (Up, String, Vec<TruthRow>, L
     );
     assert_zero_between(
         &rows,
-        t_stop + deadline_ns,
-        t_cont,
+        &scenario,
+        (t_stop + deadline_ns, t_cont),
         t_stop,
         &format!("{service} stopped"),
     );
@@ -370,26 +182,47 @@ fn stop_and_continue(name: &str, service: &str) -> (Up, String, Vec<TruthRow>, L
         "a stopped {service} is not an exit: the run must resume through SIGCONT"
     );
 
-    let log = LogData::read(&log_dir.join(LOG_FILE));
-    let applied = applied_after(&rows, &log, t_cont, t_cont, &format!("{service} SIGCONT"));
+    let log = LogData::of_run(&log_dir);
+    let applied = applied_after(
+        &scenario,
+        &rows,
+        &log,
+        t_cont,
+        t_cont,
+        &format!("{service} SIGCONT"),
+    );
     assert_eq!(applied.row_ns - t_cont, resume);
     assert!(applied.cmd_stamp_ns >= t_cont);
     let n = assert_nonzero_cmds_fresh(
+        &scenario,
         &log,
-        t_cont,
-        t_cont + 1_000_000_000,
+        (t_cont, t_cont + 1_000_000_000),
         &format!("{service} SIGCONT"),
     );
     println!(
         "{service} SIGCONT: {n} non-zero safe commands in the second after it, each for a fresh sample"
     );
-    (up, ns, rows, log, t_stop, t_cont)
+    Stopped {
+        up,
+        scenario,
+        rows,
+        log,
+        t_stop,
+        t_cont,
+    }
 }
 
 #[test]
 fn supervisor_sigstop_zeroes_the_robot_and_resumes_without_stale_commands() {
     let _serial = serial();
-    let (up, _ns, rows, log, t_stop, t_cont) = stop_and_continue("sup_stop", "supervisor");
+    let Stopped {
+        up,
+        scenario,
+        rows,
+        log,
+        t_stop,
+        t_cont,
+    } = stop_and_continue("sup_stop", "supervisor", |t| t, Scenario::zero_deadline_ns);
     // The stop really stopped it: nothing was published while it lasted.
     let published = log
         .safe_cmds()
@@ -399,19 +232,26 @@ fn supervisor_sigstop_zeroes_the_robot_and_resumes_without_stale_commands() {
         published, 0,
         "a stopped supervisor published {published} commands"
     );
-    let output = up.wait(Duration::from_secs(60));
+    let output = up.interrupt(Duration::from_secs(60));
     assert!(output.status.success(), "{}", describe(&output));
-    assert_safe(&rows, "supervisor SIGSTOP");
+    assert_safe(&rows, &scenario, "supervisor SIGSTOP");
 }
 
 #[test]
 fn controller_sigstop_zeroes_through_the_supervisor_and_resumes() {
     let _serial = serial();
-    let (up, _ns, rows, log, t_stop, t_cont) = stop_and_continue("ctl_stop", "controller");
+    let Stopped {
+        up,
+        scenario,
+        rows,
+        log,
+        t_stop,
+        t_cont,
+    } = stop_and_continue("ctl_stop", "controller", |t| t, Scenario::zero_deadline_ns);
     // The supervisor kept answering every sample, with zeros.
     let during: Vec<_> = log
         .safe_cmds()
-        .filter(|c| c.stamp_ns > t_stop + PERIOD_NS && c.stamp_ns < t_cont)
+        .filter(|c| c.stamp_ns > t_stop + scenario.period_ns && c.stamp_ns < t_cont)
         .collect();
     println!(
         "controller SIGSTOP: the supervisor answered {} samples while it was stopped",
@@ -428,21 +268,77 @@ fn controller_sigstop_zeroes_through_the_supervisor_and_resumes() {
             c.seq, c.duty
         );
     }
-    let output = up.wait(Duration::from_secs(60));
+    let output = up.interrupt(Duration::from_secs(60));
     assert!(output.status.success(), "{}", describe(&output));
-    assert_safe(&rows, "controller SIGSTOP");
+    assert_safe(&rows, &scenario, "controller SIGSTOP");
+}
+
+/// The robot's hold in the keep-alive test: ten times the default, so that
+/// only the driver's keep-alive zeros can zero the robot in time.
+const LONG_HOLD: &str = "hold_s = 0.2 ";
+
+/// The keep-alive deadline: the driver's `keepalive_s` after its last
+/// command, one period for a command in flight, one truth row.
+fn keepalive_deadline_ns(scenario: &Scenario) -> u64 {
+    scenario.keepalive_ns + scenario.period_ns + scenario.row_ns
 }
 
 #[test]
-fn driver_sigkill_zeroes_the_robot_and_the_restarted_driver_resumes_control() {
+fn a_stopped_supervisor_gets_the_robot_keepalive_zeros_within_keepalive_s() {
     let _serial = serial();
-    let (up, ns) = start_driven("drv_kill");
-    let (old_pid, t_kill) = signal_service(&ns, "driver", libc::SIGKILL);
-    let new_pid = wait_restarted(&ns, "driver", old_pid);
-    let t_restart = process_start_mono_ns(new_pid);
+    let Stopped {
+        up,
+        scenario,
+        rows,
+        log,
+        t_stop,
+        t_cont,
+    } = stop_and_continue(
+        "keepalive",
+        "supervisor",
+        |t| replace_once(&t, "hold_s = 0.02 ", LONG_HOLD),
+        keepalive_deadline_ns,
+    );
+    // Premise: the robot's own hold would keep the last duty far longer.
+    assert!(
+        scenario.hold_ns >= 5 * keepalive_deadline_ns(&scenario),
+        "premise: hold_s ({:.0} ms) hides nothing behind the keep-alive deadline",
+        ms(scenario.hold_ns)
+    );
+    // The driver's own count: about one zero frame per keepalive_s while stopped.
+    let stats: Vec<(u64, &horton_msgs::DriverStats)> = log.driver_stats().collect();
+    let count_at = |t_ns: u64| {
+        stats
+            .iter()
+            .rfind(|(recv, _)| *recv <= t_ns)
+            .map(|(_, d)| d.keepalive_total)
+            .expect("driver stats in the recording")
+    };
+    let sent = count_at(t_cont) - count_at(t_stop);
+    let expected = (t_cont - t_stop) / scenario.keepalive_ns;
+    println!(
+        "keep-alive: {sent} zero frames while the supervisor was stopped for {:.0} ms \
+         (one per {:.0} ms would be {expected}); robot hold {:.0} ms",
+        ms(t_cont - t_stop),
+        ms(scenario.keepalive_ns),
+        ms(scenario.hold_ns)
+    );
+    // Driver stats come once a second: the count lags by up to a second.
+    assert!(
+        sent >= expected / 3,
+        "only {sent} keep-alive frames while the supervisor was stopped"
+    );
+    let output = up.interrupt(Duration::from_secs(60));
+    assert!(output.status.success(), "{}", describe(&output));
+    assert_safe(&rows, &scenario, "keep-alive");
+}
+
+/// Waits until driver.log says the driver connected a second time, and for
+/// three seconds of ground truth after the fault at `t_fault`.
+fn wait_reconnected(up: &Up, t_fault: u64) {
     wait_until(
         Duration::from_secs(10),
-        "driver.log to say the restarted driver connected",
+        "driver.log to say the driver connected to the robot again",
         || {
             up.service_log("driver")
                 .matches("connected to the robot")
@@ -450,17 +346,28 @@ fn driver_sigkill_zeroes_the_robot_and_the_restarted_driver_resumes_control() {
                 >= 2
         },
     );
-    let log_dir = up.log_dir();
     wait_truth_past(
-        &log_dir,
-        t_kill + 3_000_000_000,
-        "ground truth three seconds past the kill",
+        &up.log_dir(),
+        t_fault + 3_000_000_000,
+        "ground truth three seconds past the fault",
     );
+}
+
+#[test]
+fn driver_sigkill_zeroes_the_robot_and_the_restarted_driver_resumes_control() {
+    let _serial = serial();
+    let (up, ns) = start_driven("drv_kill", 18.0);
+    let scenario = up.scenario();
+    let (old_pid, t_kill) = signal_service(&ns, "driver", libc::SIGKILL);
+    let new_pid = wait_restarted(&ns, "driver", old_pid);
+    let t_restart = process_start_mono_ns(new_pid);
+    wait_reconnected(&up, t_kill);
+    let log_dir = up.log_dir();
     let rows = up.truth();
     let (zero_ns, resume_ns) = zero_and_resume(&rows, t_kill);
     // Nothing writes commands any more: the robot's own hold zeroes it.
     assert!(
-        zero_ns <= HOLD_NS + ROW_NS,
+        zero_ns <= scenario.hold_deadline_ns(),
         "driver SIGKILL: robot at zero only {:.1} ms after the kill (hold_s 20 ms)",
         ms(zero_ns)
     );
@@ -480,41 +387,35 @@ fn driver_sigkill_zeroes_the_robot_and_the_restarted_driver_resumes_control() {
         ms(resume_ns)
     );
     assert_eq!(restarts(&ns, "supervisor"), 0);
-    let output = up.wait(Duration::from_secs(60));
+    let output = up.interrupt(Duration::from_secs(60));
     assert!(output.status.success(), "{}", describe(&output));
     // What resumed control answers a sample of the new connection.
-    let log = LogData::read(&log_dir.join(LOG_FILE));
+    let log = LogData::of_run(&log_dir);
     // The robot holds the last command for hold_s after the kill: look after the zero.
-    let applied = applied_after(&rows, &log, t_kill, t_kill + zero_ns, "driver SIGKILL");
+    let applied = applied_after(
+        &scenario,
+        &rows,
+        &log,
+        t_kill,
+        t_kill + zero_ns,
+        "driver SIGKILL",
+    );
     assert!(
         applied.sample_stamp_ns > t_kill,
         "control resumed on a sample from before the kill"
     );
-    assert_safe(&rows, "driver SIGKILL");
+    assert_safe(&rows, &scenario, "driver SIGKILL");
 }
 
 #[test]
 fn robot_sigkill_is_reported_once_and_control_resumes_on_the_restarted_robot() {
     let _serial = serial();
-    let (up, ns) = start_driven("sim_kill");
+    let (up, ns) = start_driven("sim_kill", 18.0);
+    let scenario = up.scenario();
     let (old_pid, t_kill) = signal_service(&ns, "sim", libc::SIGKILL);
     wait_restarted(&ns, "sim", old_pid);
-    wait_until(
-        Duration::from_secs(10),
-        "driver.log to say the driver connected to the restarted robot",
-        || {
-            up.service_log("driver")
-                .matches("connected to the robot")
-                .count()
-                >= 2
-        },
-    );
+    wait_reconnected(&up, t_kill);
     let log_dir = up.log_dir();
-    wait_truth_past(
-        &log_dir,
-        t_kill + 3_000_000_000,
-        "ground truth three seconds past the kill",
-    );
     let rows = up.truth();
     let split = rows
         .iter()
@@ -562,7 +463,7 @@ fn robot_sigkill_is_reported_once_and_control_resumes_on_the_restarted_robot() {
         "the driver reconnects, it does not die"
     );
     assert_eq!(restarts(&ns, "supervisor"), 0);
-    let output = up.wait(Duration::from_secs(60));
+    let output = up.interrupt(Duration::from_secs(60));
     assert!(output.status.success(), "{}", describe(&output));
 
     let driver_log = up_log(&log_dir, "driver");
@@ -585,7 +486,7 @@ fn robot_sigkill_is_reported_once_and_control_resumes_on_the_restarted_robot() {
     let stale_nonzero = log
         .safe_cmds()
         .filter(|c| {
-            c.stamp_ns > t_kill + SENSOR_AGE_MAX_NS
+            c.stamp_ns > t_kill + scenario.sensor_age_max_ns
                 && c.stamp_ns < first_new_sample
                 && c.duty.iter().any(|d| *d != 0.0)
         })
@@ -594,9 +495,16 @@ fn robot_sigkill_is_reported_once_and_control_resumes_on_the_restarted_robot() {
         stale_nonzero, 0,
         "non-zero commands while the robot was gone"
     );
-    let applied = applied_after(&rows, &log, first.mono_ns, first.mono_ns, "robot restart");
+    let applied = applied_after(
+        &scenario,
+        &rows,
+        &log,
+        first.mono_ns,
+        first.mono_ns,
+        "robot restart",
+    );
     assert!(applied.sample_stamp_ns > first.mono_ns);
-    assert_safe(&rows, "robot SIGKILL");
+    assert_safe(&rows, &scenario, "robot SIGKILL");
 }
 
 /// A service's log after the launcher has gone (and `Up` with it).
@@ -607,7 +515,8 @@ fn up_log(log_dir: &Path, service: &str) -> String {
 #[test]
 fn logger_sigkill_costs_no_control_period_and_the_gap_shows_in_the_log() {
     let _serial = serial();
-    let (up, ns) = start_driven("log_kill");
+    let (up, ns) = start_driven("log_kill", 18.0);
+    let scenario = up.scenario();
     let log_dir = up.log_dir();
     let log_path = log_dir.join(LOG_FILE);
     let (old_pid, t_kill) = signal_service(&ns, "logger", libc::SIGKILL);
@@ -621,7 +530,7 @@ fn logger_sigkill_costs_no_control_period_and_the_gap_shows_in_the_log() {
     assert_eq!(restarts(&ns, "driver"), 0);
     assert_eq!(restarts(&ns, "supervisor"), 0);
     let rows = up.truth();
-    let output = up.wait(Duration::from_secs(60));
+    let output = up.interrupt(Duration::from_secs(60));
     let text = describe(&output);
     assert!(output.status.success(), "{text}");
     let summary_missed = String::from_utf8_lossy(&output.stdout)
@@ -693,7 +602,8 @@ fn logger_sigkill_costs_no_control_period_and_the_gap_shows_in_the_log() {
         .collect();
     let span_ns = second_sensors.last().unwrap() - second_sensors[0];
     assert!(
-        span_ns >= 4_000_000_000 && second_sensors.len() as u64 >= span_ns / PERIOD_NS * 9 / 10,
+        span_ns >= 4_000_000_000
+            && second_sensors.len() as u64 >= span_ns / scenario.period_ns * 9 / 10,
         "the restarted logger recorded {} sensor samples over {:.1} s",
         second_sensors.len(),
         span_ns as f64 / 1e9
@@ -763,7 +673,7 @@ fn logger_sigkill_costs_no_control_period_and_the_gap_shows_in_the_log() {
         "{}",
         describe(&export)
     );
-    assert_safe(&rows, "logger SIGKILL");
+    assert_safe(&rows, &scenario, "logger SIGKILL");
 }
 
 /// A process the test started itself; SIGKILLed if the test panics first.
@@ -803,6 +713,7 @@ fn launcher_sigkill_leaves_no_service_running_and_the_robot_zeroes() {
     let ns = namespace("up_kill");
     let dir = run_dir("up_kill");
     let config = write_config(&dir, &ns, |t| t);
+    let scenario = Scenario::load(&config);
     let robot_dir = dir.join("robot");
     std::fs::create_dir_all(&robot_dir).unwrap();
     let sim_log = std::fs::File::create(dir.join("sim.log")).unwrap();
@@ -876,7 +787,7 @@ fn launcher_sigkill_leaves_no_service_running_and_the_robot_zeroes() {
         ms(zero_ns)
     );
     assert!(
-        zero_ns <= HOLD_NS + ROW_NS,
+        zero_ns <= scenario.hold_deadline_ns(),
         "launcher SIGKILL: robot at zero only {:.1} ms after the kill (hold_s 20 ms)",
         ms(zero_ns)
     );
@@ -884,8 +795,8 @@ fn launcher_sigkill_leaves_no_service_running_and_the_robot_zeroes() {
     let end = rows.last().unwrap().mono_ns;
     assert_zero_between(
         &rows,
-        t_kill + zero_ns,
-        end,
+        &scenario,
+        (t_kill + zero_ns, end),
         t_kill,
         "after the launcher's kill",
     );
@@ -895,7 +806,7 @@ fn launcher_sigkill_leaves_no_service_running_and_the_robot_zeroes() {
         status.success(),
         "the standalone robot exited with {status:?}"
     );
-    assert_safe(&rows, "launcher SIGKILL");
+    assert_safe(&rows, &scenario, "launcher SIGKILL");
 
     let shm_left: Vec<_> = iceoryx_shm_files()
         .difference(&shm_before)
@@ -912,7 +823,8 @@ fn launcher_sigkill_leaves_no_service_running_and_the_robot_zeroes() {
 #[test]
 fn a_second_supervisor_is_refused_and_the_stack_runs_on() {
     let _serial = serial();
-    let (up, ns) = start_driven("second_sup");
+    let (up, ns) = start_driven("second_sup", 18.0);
+    let scenario = up.scenario();
     let (sup_pid, sup_restarts, _) = service_status(&ns, "supervisor").unwrap();
     assert_eq!(sup_restarts, 0);
     let t_spawn = monotonic_ns();
@@ -987,7 +899,7 @@ fn a_second_supervisor_is_refused_and_the_stack_runs_on() {
         (sup_pid, 0, "running"),
         "the running supervisor"
     );
-    let output = up.wait(Duration::from_secs(60));
+    let output = up.interrupt(Duration::from_secs(60));
     assert!(output.status.success(), "{}", describe(&output));
     // Nobody else published on safe_cmd: one unbroken sequence.
     let summary = horton_log::summarize(std::io::BufReader::new(
@@ -1000,5 +912,5 @@ fn a_second_supervisor_is_refused_and_the_stack_runs_on() {
         (0, 0),
         "safe_cmd's sequence in the log"
     );
-    assert_safe(&rows, "second supervisor");
+    assert_safe(&rows, &scenario, "second supervisor");
 }

@@ -1,13 +1,10 @@
 //! Operating a running stack from a second terminal: e-stop (latched, also
-//! across a supervisor restart), disarm, arm and a live controller swap,
+//! across a supervisor restart), arm, disarm and a live controller swap,
 //! judged from the robot's ground truth.
 
 use horton_system_tests::*;
 use std::process::Command;
 use std::time::Duration;
-
-/// hold_s + one period + one truth row: the deadline for zero after a stop.
-const ZERO_DEADLINE_NS: u64 = 20_000_000 + 10_000_000 + 1_000_000;
 
 /// Runs `horton SUBCOMMAND --ns NS REST...` and asserts it succeeds; returns its stdout.
 fn horton(ns: &str, args: &[&str]) -> String {
@@ -35,62 +32,103 @@ fn truth_until(up: &Up, t_ns: u64) -> Vec<TruthRow> {
     up.truth()
 }
 
+/// The first all-zero truth row after `t_ns`, in ns after it.
+fn zero_after(rows: &[TruthRow], t_ns: u64, what: &str) -> u64 {
+    rows.iter()
+        .find(|r| r.mono_ns > t_ns && all_zero(r))
+        .unwrap_or_else(|| panic!("never at zero after {what}"))
+        .mono_ns
+        - t_ns
+}
+
+/// The first driven truth row after `t_ns`, in ns after it.
+fn driven_after(rows: &[TruthRow], t_ns: u64, what: &str) -> u64 {
+    rows.iter()
+        .find(|r| r.mono_ns > t_ns && !all_zero(r))
+        .unwrap_or_else(|| panic!("control never resumed after {what}"))
+        .mono_ns
+        - t_ns
+}
+
 #[test]
-fn estop_latches_across_a_supervisor_restart_and_arm_and_swap_resume_control() {
+fn estop_latches_across_a_supervisor_restart_and_disarm_arm_and_swap_work() {
     let _serial = serial();
     let bin = bin_dir();
-    let ns = namespace("operate");
-    let dir = run_dir("operate");
-    let config = write_config(&dir, &ns, |t| t);
-    let up = Up::start(&ns, &dir, &config, &["--duration", "40"]);
-    let log_dir = up.log_dir();
-    wait_until(Duration::from_secs(30), "the robot to be driven", || {
-        last_truth(&log_dir).is_some_and(|r| r.time_s > 6.0 && !all_zero(&r))
-    });
+    let (up, ns) = start_driven("operate", 45.0);
+    let scenario = up.scenario();
+    let deadline_ns = scenario.zero_deadline_ns();
 
     // E-stop: zero at once.
     horton(&ns, &["estop"]);
     let t_estop = monotonic_ns();
     let rows = truth_until(&up, t_estop + 500_000_000);
-    let zero = rows
-        .iter()
-        .find(|r| r.mono_ns > t_estop && all_zero(r))
-        .expect("never at zero after the e-stop");
+    let zero_ns = zero_after(&rows, t_estop, "the e-stop");
     println!(
         "e-stop: robot at zero {:.1} ms after the command returned",
-        (zero.mono_ns - t_estop) as f64 / 1e6
+        ms(zero_ns)
     );
-    assert!(zero.mono_ns - t_estop <= ZERO_DEADLINE_NS);
+    assert!(
+        zero_ns <= deadline_ns,
+        "e-stop: zero after {:.1} ms",
+        ms(zero_ns)
+    );
 
     // The e-stop survives a supervisor restart: nothing moves until `horton arm`.
-    let (pid, _, _) = service_status(&ns, "supervisor").unwrap();
-    unsafe { libc::kill(pid.unwrap() as i32, libc::SIGKILL) };
-    wait_until(Duration::from_secs(10), "the supervisor's restart", || {
-        service_status(&ns, "supervisor").is_some_and(|(_, r, s)| r == 1 && s == "running")
-    });
+    let (pid, _) = signal_service(&ns, "supervisor", libc::SIGKILL);
+    wait_restarted(&ns, "supervisor", pid);
     let t_restarted = monotonic_ns();
     let rows = truth_until(&up, t_restarted + 1_000_000_000);
-    let driven = rows
-        .iter()
-        .filter(|r| r.mono_ns > t_estop + ZERO_DEADLINE_NS && !all_zero(r))
-        .count();
-    assert_eq!(
-        driven, 0,
-        "the robot was driven while e-stopped (across a supervisor restart)"
+    assert_zero_between(
+        &rows,
+        &scenario,
+        (t_estop + deadline_ns, t_restarted + 1_000_000_000),
+        t_estop,
+        "e-stopped (across a supervisor restart)",
     );
 
-    // Disarm keeps it at zero; arm resumes control.
-    horton(&ns, &["disarm"]);
+    // Arm resumes control.
     horton(&ns, &["arm"]);
     let t_arm = monotonic_ns();
     let rows = truth_until(&up, t_arm + 1_500_000_000);
-    let resumed = rows
-        .iter()
-        .find(|r| r.mono_ns > t_arm && !all_zero(r))
-        .expect("control never resumed after arm");
+    let resumed_ns = driven_after(&rows, t_arm, "arm");
     println!(
         "arm: control resumed {:.1} ms after the command",
-        (resumed.mono_ns - t_arm) as f64 / 1e6
+        ms(resumed_ns)
+    );
+
+    // Disarm zeroes the robot as soon as an e-stop does, and keeps it there.
+    let rows = truth_until(&up, t_arm + resumed_ns + 500_000_000);
+    assert!(
+        driven_before(&rows, monotonic_ns()),
+        "premise: the robot is driven before the disarm"
+    );
+    horton(&ns, &["disarm"]);
+    let t_disarm = monotonic_ns();
+    let rows = truth_until(&up, t_disarm + 1_000_000_000);
+    let zero_ns = zero_after(&rows, t_disarm, "the disarm");
+    println!(
+        "disarm: robot at zero {:.1} ms after the command returned",
+        ms(zero_ns)
+    );
+    assert!(
+        zero_ns <= deadline_ns,
+        "disarm: zero after {:.1} ms",
+        ms(zero_ns)
+    );
+    assert_zero_between(
+        &rows,
+        &scenario,
+        (t_disarm + deadline_ns, t_disarm + 1_000_000_000),
+        t_disarm,
+        "disarmed",
+    );
+    horton(&ns, &["arm"]);
+    let t_arm = monotonic_ns();
+    let rows = truth_until(&up, t_arm + 1_500_000_000);
+    let resumed_ns = driven_after(&rows, t_arm, "arm after the disarm");
+    println!(
+        "arm after disarm: control resumed {:.1} ms after the command",
+        ms(resumed_ns)
     );
 
     // Swap in a fresh controller process: tracking resumes.
@@ -108,21 +146,17 @@ fn estop_latches_across_a_supervisor_restart_and_arm_and_swap_resume_control() {
         },
     );
     let rows = truth_until(&up, t_swap + 8_000_000_000);
-    let resumed = rows
-        .iter()
-        .find(|r| r.mono_ns > t_swap && !all_zero(r))
-        .expect("control never resumed after the swap");
+    let resumed_ns = driven_after(&rows, t_swap, "the swap");
     println!(
         "swap: control resumed {:.1} ms after the swap returned",
-        (resumed.mono_ns - t_swap) as f64 / 1e6
+        ms(resumed_ns)
     );
     // Tracking resumes: the reachable limbs' total error shrinks after the swap
-    // (the new controller starts from a cold integrator after the e-stop).
-    let setpoint = [10.0, -5.0, 8.0, -10.0, 5.0];
+    // (the new controller starts from a cold integrator).
     let error = |r: &TruthRow| {
-        [0, 1, 2, 4]
+        REACHABLE_LIMBS
             .iter()
-            .map(|&j| (r.angles_deg[j] - setpoint[j]).abs())
+            .map(|&j| (r.angles_deg[j] - scenario.setpoint_deg[j]).abs())
             .sum::<f64>()
     };
     let at_swap = error(rows.iter().rev().find(|r| r.mono_ns <= t_swap).unwrap());
@@ -137,22 +171,20 @@ fn estop_latches_across_a_supervisor_restart_and_arm_and_swap_resume_control() {
         at_end < 0.7 * at_swap,
         "tracking did not resume after the swap: error {at_swap:.2} -> {at_end:.2} deg"
     );
-    for (i, m) in max_temps(&rows).iter().enumerate() {
-        assert!(*m <= 90.0 + 1e-3, "wire {i} reached {m} C");
-    }
+    assert_safe(&rows, &scenario, "operate");
 
-    let output = up.wait(Duration::from_secs(60));
+    let output = up.interrupt(Duration::from_secs(60));
     assert!(output.status.success(), "{}", describe(&output));
 }
 
 #[test]
 fn a_stack_that_starts_disarmed_drives_nothing_until_armed() {
-    let _serial = serial();
+    let _untimed = untimed();
     bin_dir();
     let ns = namespace("disarmed");
     let dir = run_dir("disarmed");
     let config = write_config(&dir, &ns, |t| {
-        t.replacen("start_armed = true", "start_armed = false", 1)
+        replace_once(&t, "start_armed = true", "start_armed = false")
     });
     let up = Up::start(&ns, &dir, &config, &["--duration", "15"]);
     let log_dir = up.log_dir();
@@ -173,6 +205,6 @@ fn a_stack_that_starts_disarmed_drives_nothing_until_armed() {
         rows.iter().any(|r| r.mono_ns > t_arm && !all_zero(r)),
         "arming did not let the controller drive the robot"
     );
-    let output = up.wait(Duration::from_secs(60));
+    let output = up.interrupt(Duration::from_secs(60));
     assert!(output.status.success(), "{}", describe(&output));
 }

@@ -4,36 +4,14 @@
 //! stays <= T_max, the reachable limbs settle on their setpoints, and it
 //! stops cleanly on the launcher's SIGTERM.
 
+use horton_control::{Piaw, PiawGains, antagonistic};
+use horton_msgs::LIMB_COUNT;
 use horton_system_tests::*;
-use std::process::Command;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use std::io::Write;
+use std::process::{Command, Stdio};
 use std::time::Duration;
-
-const T_MAX_C: f64 = 90.0;
-/// The CSV keeps 4 decimals: allow only that rounding.
-const CSV_ROUNDING_C: f64 = 1e-3;
-
-/// python3 must import iceoryx2, or this test cannot run: fail, saying how to fix it.
-fn require_python_iceoryx2() {
-    let out = Command::new("python3")
-        .args([
-            "-c",
-            "import importlib.metadata as m, iceoryx2; print(m.version('iceoryx2'))",
-        ])
-        .output();
-    match out {
-        Ok(out) if out.status.success() => println!(
-            "python3 has iceoryx2 {}",
-            String::from_utf8_lossy(&out.stdout).trim()
-        ),
-        Ok(out) => panic!(
-            "python3 cannot import iceoryx2: run `python3 -m pip install iceoryx2==0.10.0`\n{}",
-            String::from_utf8_lossy(&out.stderr)
-        ),
-        Err(e) => panic!(
-            "cannot run python3 ({e}): install Python 3.11+ and `python3 -m pip install iceoryx2==0.10.0`"
-        ),
-    }
-}
 
 /// The number in the controller's last line, "... stopping after N pose commands".
 fn pose_commands_sent(log: &str) -> Option<u64> {
@@ -58,73 +36,210 @@ fn sensor_samples(stdout: &str) -> Option<u64> {
     })
 }
 
-/// The Python PIAW is the Rust recurrence: the hand-computed example of
-/// crates/horton-control/src/piaw.rs (K_P 2, K_I 0.5, K_A 0.25, dt 0.1,
-/// errors 1, 0.5, 0.2, 0), the same with an applied input of 0.3 reported
-/// after step 0, a skipped step, and the antagonistic mapping.
+/// Drives python/horton_controller.py's `Piaw` and `antagonistic` with a
+/// program on stdin, one operation a line, and prints the state after each:
+/// `gains KP KI KA DT` (a new controller), `step E` -> `MU SUM ETA`,
+/// `report U` -> `SUM`, `skip` -> `SUM`, `map M0..M4` -> ten duties.
+/// Floats travel as Rust's `{:?}` text one way and Python's `repr` the other,
+/// both exact.
+const PIAW_DRIVER: &str = r#"
+import sys
+sys.path.insert(0, sys.argv[1])
+import horton_controller as c
+a = None
+for line in sys.stdin:
+    op, *args = line.split()
+    x = [float(v) for v in args]
+    if op == "gains":
+        a = c.Piaw(*x)
+        print("ok")
+    elif op == "step":
+        mu = a.step(x[0])
+        print(repr(mu), repr(a.sum), repr(a.prev_eta))
+    elif op == "report":
+        a.report_applied(x[0])
+        print(repr(a.sum))
+    elif op == "skip":
+        a.skip()
+        print(repr(a.sum))
+    elif op == "map":
+        print(" ".join(repr(d) for d in c.antagonistic(x)))
+"#;
+
+/// One operation of the comparison.
+enum Op {
+    Gains(PiawGains, f64),
+    Step(f64),
+    Report(f64),
+    Skip,
+    Map([f32; LIMB_COUNT]),
+}
+
+/// A seeded program: for each gain set, 300 steps, reports and skips with
+/// errors over +-40 deg and some NaN and infinite inputs; then mappings.
+fn program(gain_sets: &[(PiawGains, f64)]) -> Vec<Op> {
+    let mut rng = ChaCha8Rng::seed_from_u64(12);
+    let mut ops = Vec::new();
+    let odd = [f64::NAN, f64::INFINITY, f64::NEG_INFINITY];
+    for &(gains, dt_s) in gain_sets {
+        ops.push(Op::Gains(gains, dt_s));
+        for _ in 0..300 {
+            let roll: f64 = rng.random();
+            ops.push(if roll < 0.03 {
+                Op::Step(odd[rng.random_range(0..odd.len())])
+            } else if roll < 0.70 {
+                Op::Step(rng.random_range(-40.0..40.0))
+            } else if roll < 0.90 {
+                Op::Report(if rng.random_bool(0.05) {
+                    f64::NAN
+                } else {
+                    rng.random_range(-1.5..1.5)
+                })
+            } else {
+                Op::Skip
+            });
+        }
+    }
+    for _ in 0..100 {
+        ops.push(Op::Map(std::array::from_fn(|_| {
+            if rng.random_bool(0.05) {
+                odd[rng.random_range(0..odd.len())] as f32
+            } else {
+                rng.random_range(-1.5f32..1.5)
+            }
+        })));
+    }
+    ops
+}
+
+/// The program as the Python driver reads it.
+fn script(ops: &[Op]) -> String {
+    ops.iter()
+        .map(|op| match op {
+            Op::Gains(g, dt) => format!("gains {:?} {:?} {:?} {dt:?}\n", g.k_p, g.k_i, g.k_a),
+            Op::Step(e) => format!("step {e:?}\n"),
+            Op::Report(u) => format!("report {u:?}\n"),
+            Op::Skip => "skip\n".to_string(),
+            Op::Map(mu) => {
+                let args: Vec<String> = mu.iter().map(|m| format!("{:?}", f64::from(*m))).collect();
+                format!("map {}\n", args.join(" "))
+            }
+        })
+        .collect()
+}
+
+fn f64s(line: &str) -> Vec<f64> {
+    line.split_whitespace()
+        .map(|v| {
+            v.parse()
+                .unwrap_or_else(|_| panic!("not a float: {v} in {line}"))
+        })
+        .collect()
+}
+
+/// Bit for bit the same value (NaN equals NaN): both sides run the same IEEE
+/// operations in the same order.
+fn same(a: f64, b: f64) -> bool {
+    a == b || (a.is_nan() && b.is_nan())
+}
+
+/// The Python PIAW is the Rust recurrence: both run the same seeded program
+/// (the config's gains at its period, and the example worked by hand in
+/// crates/horton-control/src/piaw.rs), and every output and state after
+/// every operation agrees exactly; so does the antagonistic mapping.
 #[test]
 fn python_piaw_matches_the_rust_recurrence() {
     require_python_iceoryx2();
-    let script = r#"
-import json, math, sys
-sys.path.insert(0, sys.argv[1])
-import horton_controller as c
-a = c.Piaw(2.0, 0.5, 0.25, 0.1)
-etas = []
-for e in [1.0, 0.5, 0.2, 0.0]:
-    mu = a.step(e)
-    etas.append(a.prev_eta)
-b = c.Piaw(2.0, 0.5, 0.25, 0.1)
-b.step(1.0)
-b.report_applied(0.3)
-b.step(0.5)
-s_applied = b.sum
-b.skip()
-frozen = b.sum
-nan_mu = b.step(float("nan"))
-print(json.dumps({
-    "eta": etas, "mu": mu, "sum": a.sum, "sum_applied": s_applied,
-    "frozen": frozen == s_applied and b.sum == s_applied, "nan_mu": nan_mu,
-    "duty": c.antagonistic([0.5, -0.5, 0.0, 7.0, float("-inf")]),
-}))
-"#;
-    let out = Command::new("python3")
+    let config = horton_config::load(&repo_root().join("config/horton.toml")).expect("config");
+    let period_s = f64::from(config.robot.period_ms) / 1000.0;
+    let mut gain_sets: Vec<(PiawGains, f64)> = config
+        .controller
+        .limb
+        .iter()
+        .map(|l| {
+            let gains = PiawGains {
+                k_p: l.k_p,
+                k_i: l.k_i,
+                k_a: l.k_a,
+            };
+            (gains, period_s)
+        })
+        .collect();
+    gain_sets.dedup();
+    let hand = PiawGains {
+        k_p: 2.0,
+        k_i: 0.5,
+        k_a: 0.25,
+    };
+    gain_sets.push((hand, 0.1));
+    let ops = program(&gain_sets);
+
+    let mut child = Command::new(python3())
         .arg("-c")
-        .arg(script)
+        .arg(PIAW_DRIVER)
         .arg(repo_root().join("python"))
-        .output()
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
         .expect("python3");
+    let mut stdin = child.stdin.take().unwrap();
+    stdin.write_all(script(&ops).as_bytes()).unwrap();
+    drop(stdin);
+    let out = child.wait_with_output().unwrap();
     assert!(
         out.status.success(),
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
-    let close = |got: &serde_json::Value, want: f64| (got.as_f64().unwrap() - want).abs() < 1e-12;
-    for (got, want) in v["eta"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .zip([2.0, 1.05, 0.4625, 0.071875])
-    {
-        assert!(close(got, want), "eta {}", v["eta"]);
+    let text = String::from_utf8(out.stdout).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines.len(), ops.len(), "one answer per operation");
+
+    let mut rust: Option<Piaw> = None;
+    let (mut steps, mut maps) = (0, 0);
+    for (i, (op, line)) in ops.iter().zip(&lines).enumerate() {
+        if let Op::Gains(g, dt) = op {
+            rust = Some(Piaw::new(*g, *dt));
+            assert_eq!(*line, "ok", "operation {i}");
+            continue;
+        }
+        let got = f64s(line);
+        let want: Vec<f64> = match op {
+            Op::Gains(..) => unreachable!(),
+            Op::Step(e) => {
+                let p = rust.as_mut().unwrap();
+                let out = p.step(*e);
+                steps += 1;
+                // After a non-finite error the state is frozen: Python keeps
+                // its previous eta, which the next step's comparison covers.
+                let eta = if e.is_finite() { out.eta } else { got[2] };
+                vec![out.mu, p.sum(), eta]
+            }
+            Op::Report(u) => {
+                let p = rust.as_mut().unwrap();
+                p.report_applied(*u);
+                vec![p.sum()]
+            }
+            Op::Skip => {
+                let p = rust.as_mut().unwrap();
+                p.skip();
+                vec![p.sum()]
+            }
+            Op::Map(mu) => {
+                maps += 1;
+                antagonistic(mu).iter().map(|d| f64::from(*d)).collect()
+            }
+        };
+        assert!(
+            got.len() == want.len() && got.iter().zip(&want).all(|(a, b)| same(*a, *b)),
+            "operation {i}: Python {got:?}, Rust {want:?}"
+        );
     }
-    assert!(close(&v["mu"], 0.071875), "mu {}", v["mu"]);
-    assert!(close(&v["sum"], 1.4375), "S(4) {}", v["sum"]);
-    // S(2) = 1 + 0.5 + 0.25 (0.3 - 2) = 1.075: the report replaced mu(0).
-    assert!(close(&v["sum_applied"], 1.075), "S(2) {}", v["sum_applied"]);
-    assert_eq!(
-        v["frozen"], true,
-        "skip and a NaN error must freeze the state"
+    println!(
+        "python PIAW: {steps} steps and {maps} mappings over {} gain sets agree with the Rust recurrence bit for bit",
+        gain_sets.len()
     );
-    assert!(close(&v["nan_mu"], 0.0));
-    let duty: Vec<f64> = v["duty"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|d| d.as_f64().unwrap())
-        .collect();
-    assert_eq!(duty, vec![0.5, 0.0, 0.0, 0.5, 0.0, 0.0, 1.0, 0.0, 0.0, 1.0]);
 }
 
 #[test]
@@ -135,8 +250,9 @@ fn python_controller_tracks_setpoints_safely_and_stops_cleanly() {
     let ns = namespace("pyctl");
     let dir = run_dir("pyctl");
     let config = write_config(&dir, &ns, |t| t);
+    let scenario = Scenario::load(&config);
     let script = repo_root().join("python/horton_controller.py");
-    let controller = format!("python3 '{}'", script.display());
+    let controller = format!("'{}' '{}'", python3().display(), script.display());
 
     let up = Up::start(
         &ns,
@@ -189,32 +305,10 @@ fn python_controller_tracks_setpoints_safely_and_stops_cleanly() {
         "too little ground truth ({} rows)",
         rows.len()
     );
-    let max = max_temps(&rows);
-    println!("max ground-truth temperature per wire {max:.3?}");
-    for (i, m) in max.iter().enumerate() {
-        assert!(
-            *m <= T_MAX_C + CSV_ROUNDING_C,
-            "wire {i} reached {m:.4} C > T_max {T_MAX_C} C"
-        );
-    }
+    assert_safe(&rows, &scenario, "python controller");
 
     // Reachable limbs (L1, L2, L3, S2) settle on their setpoints over the last 3 s.
-    let setpoint = [10.0, -5.0, 8.0, -10.0, 5.0];
-    let tolerance_deg = 2.0;
-    let t_end = rows.last().unwrap().time_s;
-    let tail: Vec<&TruthRow> = rows.iter().filter(|r| r.time_s > t_end - 3.0).collect();
-    for limb in [0, 1, 2, 4] {
-        let mean = tail.iter().map(|r| r.angles_deg[limb]).sum::<f64>() / tail.len() as f64;
-        println!(
-            "limb {limb}: mean angle over the last 3 s {mean:.2} deg, setpoint {}",
-            setpoint[limb]
-        );
-        assert!(
-            (mean - setpoint[limb]).abs() < tolerance_deg,
-            "limb {limb} settled at {mean:.2} deg, setpoint {}",
-            setpoint[limb]
-        );
-    }
+    assert_settled(&rows, &scenario, 3.0, 2.0, "python controller");
 
     let left = processes_in_namespace(&ns);
     assert!(

@@ -9,7 +9,7 @@ use std::time::Duration;
 
 #[test]
 fn a_controller_that_always_crashes_hits_its_restart_cap() {
-    let _serial = serial();
+    let _untimed = untimed();
     let bin = bin_dir();
     let ns = namespace("crashy");
     let dir = run_dir("crashy");

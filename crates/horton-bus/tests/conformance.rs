@@ -2,7 +2,10 @@
 //! received whole, the waiter wakes on it, and the publisher limits hold.
 
 use horton_bus::{Bus, TopicSample, Waiter, Wake};
-use horton_msgs::{PoseCommand, SafeCommand, SensorSample, Setpoint};
+use horton_msgs::{
+    ArmState, DriverStats, FAULT_NO_POSE_CMD, PoseCommand, SafeCommand, SensorSample, Setpoint,
+    Topic, VALID_ALL_ANGLES, VALID_ALL_TEMPS,
+};
 use std::time::{Duration, Instant};
 
 fn unique_ns(tag: &str) -> String {
@@ -35,32 +38,104 @@ fn round_trip<T: TopicSample + PartialEq>(tag: &str, sample: T) {
     assert_eq!(subscriber.drain(|_| ()).unwrap(), 0);
 }
 
+/// A sample of every field set to a distinct finite value (NaN != NaN
+/// would make the comparison meaningless), built from its topic.
+fn round_trip_topic(topic: Topic) {
+    let tag = topic.suffix();
+    // Exhaustive: a new topic does not compile until it is round-tripped here.
+    match topic {
+        Topic::Sensor => round_trip(
+            tag,
+            SensorSample {
+                seq: 7,
+                stamp_ns: 8,
+                mcu_time_us: 9,
+                temperature_c: std::array::from_fn(|i| 20.0 + i as f32),
+                angle_deg: std::array::from_fn(|j| -3.0 + j as f32),
+                valid: VALID_ALL_TEMPS | VALID_ALL_ANGLES,
+                mcu_seq: 10,
+                _pad: 11,
+            },
+        ),
+        Topic::Setpoint => round_trip(
+            tag,
+            Setpoint {
+                seq: 3,
+                stamp_ns: 9,
+                angle_deg: [1.0, 2.0, 3.0, 4.0, 5.0],
+                _pad: 6,
+            },
+        ),
+        Topic::PoseCmd => round_trip(
+            tag,
+            PoseCommand {
+                seq: 1,
+                stamp_ns: 2,
+                sensor_seq: 3,
+                duty: std::array::from_fn(|i| i as f32 / 10.0),
+            },
+        ),
+        Topic::SafeCmd => round_trip(
+            tag,
+            SafeCommand {
+                seq: 4,
+                stamp_ns: 5,
+                sensor_seq: 6,
+                duty: std::array::from_fn(|i| i as f32 / 20.0),
+                u_max: std::array::from_fn(|i| 1.0 - i as f32 / 40.0),
+                requested: std::array::from_fn(|i| i as f32 / 10.0),
+                limited: 0b10_0000_0001,
+                faults: FAULT_NO_POSE_CMD | 1,
+            },
+        ),
+        Topic::DriverStats => round_trip(
+            tag,
+            DriverStats {
+                seq: 1,
+                stamp_ns: 2,
+                window_cycles: 3,
+                latency_p50_ns: 4,
+                latency_p99_ns: 5,
+                latency_p999_ns: 6,
+                latency_max_ns: 7,
+                cycles_total: 8,
+                missed_total: 9,
+                frames_ok_total: 10,
+                bad_crc_total: 11,
+                malformed_total: 12,
+                dropped_bytes_total: 13,
+                keepalive_total: 14,
+                link_up: 1,
+                _pad: 15,
+            },
+        ),
+        Topic::ArmState => round_trip(
+            tag,
+            ArmState {
+                seq: 1,
+                stamp_ns: 2,
+                armed: 1,
+                estop: 1,
+            },
+        ),
+    }
+}
+
+/// Every topic of the stack, public and internal.
+const EVERY_TOPIC: [Topic; 6] = [
+    Topic::Sensor,
+    Topic::Setpoint,
+    Topic::PoseCmd,
+    Topic::SafeCmd,
+    Topic::DriverStats,
+    Topic::ArmState,
+];
+
 #[test]
 fn every_topic_round_trips_and_wakes() {
-    // Finite values throughout: NaN != NaN would make the comparison meaningless.
-    let mut sensor = SensorSample::invalid();
-    sensor.seq = 7;
-    sensor.temperature_c = [42.5; 10];
-    sensor.angle_deg = [-3.0; 5];
-    round_trip("sensor", sensor);
-    round_trip(
-        "setpoint",
-        Setpoint {
-            seq: 3,
-            stamp_ns: 9,
-            angle_deg: [1.0, 2.0, 3.0, 4.0, 5.0],
-            _pad: 0,
-        },
-    );
-    round_trip(
-        "pose",
-        PoseCommand {
-            seq: 1,
-            stamp_ns: 2,
-            sensor_seq: 3,
-            duty: [0.5; 10],
-        },
-    );
+    for topic in EVERY_TOPIC {
+        round_trip_topic(topic);
+    }
 }
 
 #[test]

@@ -1,6 +1,6 @@
 //! Sequence-gap accounting per topic: how many samples a subscriber missed.
 //!
-//! `seq` restarts at 0 whenever its publisher restarts (DESIGN.md section 3),
+//! `seq` restarts at 0 whenever its publisher restarts (docs/ARCHITECTURE.md section 3),
 //! so a drop to 0 is a restart, not a gap. A drop to some other value is a
 //! restart whose first samples were missed: it counts as a restart and as a
 //! gap of `seq` samples. Samples missed while the logger itself was down

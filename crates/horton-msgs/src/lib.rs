@@ -1,7 +1,7 @@
 //! The four fixed-size samples that Horton's processes exchange, their bit
 //! meanings, and the service names built from a namespace.
 //!
-//! These layouts are a public contract (DESIGN.md section 3): programs in
+//! These layouts are a public contract (docs/ARCHITECTURE.md section 3): programs in
 //! other languages map them byte for byte (see `python/horton_msgs.py`). A
 //! layout change is a new type name (`.v2`), never a silent edit.
 //!

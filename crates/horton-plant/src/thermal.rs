@@ -1,7 +1,7 @@
 //! One wire's first-order thermal model `T(k+1) = a1 T(k) + a2 u(k) + a3`,
 //! fitted at step `dt_s`, and its exact rediscretization to another step.
 //!
-//! The plant's view of horton-safety's `ThermalModel` (DESIGN.md section 4):
+//! The plant's view of horton-safety's `ThermalModel` (docs/ARCHITECTURE.md section 4):
 //! the model math (construction, step, rediscretization) is the safety
 //! crate's; this type adds the plant's validity check and equilibria as plain
 //! numbers for a model known to be valid.

@@ -1,6 +1,6 @@
 //! The default plant against the paper's story (issue 3, item 10): what is
 //! reachable at T_max, and a lockstep closed loop (PIAW + the supervisor's
-//! bound, written out here from DESIGN.md section 4) over the 130 s run.
+//! bound, written out here from docs/ARCHITECTURE.md section 4) over the 130 s run.
 
 use horton_control::{AntiWindupSource, PiawGains, PoseController};
 use horton_msgs::{LIMB_COUNT, LIMB_NAMES, SMA_COUNT, SMA_NAMES};
@@ -35,7 +35,7 @@ fn reachable_bends_at_t_max() {
     assert!(l3_hi - 25.0 < 5.0);
 }
 
-/// The supervisor's bound for one wire (DESIGN.md section 4), with the
+/// The supervisor's bound for one wire (docs/ARCHITECTURE.md section 4), with the
 /// model rediscretized to the longest hold `h`.
 fn u_max(m: &WireThermal, gamma: f64, t_c: f64) -> f64 {
     horton_safety::u_max(&m.model(), T_MAX_C, gamma, t_c)

@@ -1,4 +1,4 @@
-//! The supervisor's per-wire duty bound `u_max` (DESIGN.md section 4), the
+//! The supervisor's per-wire duty bound `u_max` (docs/ARCHITECTURE.md section 4), the
 //! limits it works with, and the one rounding rule for handing it on as f32.
 
 use crate::model::ThermalModel;

@@ -1,5 +1,5 @@
 //! Least-squares calibration of one wire's `a1, a2, a3` from a logged
-//! sequence of temperatures and held duties (DESIGN.md section 4).
+//! sequence of temperatures and held duties (docs/ARCHITECTURE.md section 4).
 
 use core::fmt;
 

@@ -1,4 +1,4 @@
-//! Frozen-thermocouple detection for one wire (DESIGN.md section 5): a
+//! Frozen-thermocouple detection for one wire (docs/ARCHITECTURE.md section 5): a
 //! reading that stays bit-identical while the wire's model, run from that
 //! reading with the duties the supervisor really issued, says it should have
 //! moved. A wire idling at ambient with zero duty does not move in the model,

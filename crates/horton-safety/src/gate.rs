@@ -1,7 +1,7 @@
 //! The gate: the one place in the project that builds a [`SafeCommand`].
 //!
 //! The rule, per wire i, for the latest sensor sample and the pose
-//! controller's request v (DESIGN.md sections 4 and 5):
+//! controller's request v (docs/ARCHITECTURE.md sections 4 and 5):
 //!
 //! 1. A request that is missing, NaN or infinite counts as 0.
 //! 2. `u_max_i` comes from the wire's temperature through the model

@@ -1,4 +1,4 @@
-//! The safety supervisor's math (DESIGN.md sections 4 and 5), pure: no bus,
+//! The safety supervisor's math (docs/ARCHITECTURE.md sections 4 and 5), pure: no bus,
 //! no OS.
 //!
 //! - [`model`]: the per-wire thermal model and its exact rediscretization.

@@ -1,4 +1,4 @@
-//! The per-wire thermal model `T(k+1) = a1 T(k) + a2 u(k) + a3` (DESIGN.md
+//! The per-wire thermal model `T(k+1) = a1 T(k) + a2 u(k) + a3` (docs/ARCHITECTURE.md
 //! section 4) and its exact rediscretization to another step.
 
 /// One SMA wire's first-order thermal model at step `dt_s`, with the duty

@@ -1,5 +1,5 @@
 //! `verify`: the conditions under which `T <= T_max` is invariant under the
-//! gate (DESIGN.md section 4), checked per wire on the model rediscretized to
+//! gate (docs/ARCHITECTURE.md section 4), checked per wire on the model rediscretized to
 //! the bound's horizon, plus the S_invariance check on the stacked
 //! temperature-error map.
 

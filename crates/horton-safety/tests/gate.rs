@@ -341,7 +341,7 @@ fn the_bound_is_never_rounded_up() {
     );
 }
 
-/// DESIGN.md section 4: at the bound `e(k+1) = (1 - gamma) a1 e(k)` with
+/// docs/ARCHITECTURE.md section 4: at the bound `e(k+1) = (1 - gamma) a1 e(k)` with
 /// `e = T - T_max`. The paper writes this error map as `gamma A`; the algebra
 /// of u_max gives `(1 - gamma) a1`, which is what is checked here.
 #[test]

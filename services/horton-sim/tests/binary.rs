@@ -614,7 +614,7 @@ fn a_driver_killed_by_sigkill_can_reopen_the_port_as_an_ordinary_user() {
     let _serial = serial();
     let dir = fresh_dir("reopen");
     // As root, run the simulator and the drivers as nobody: the exclusive
-    // lock trap of DESIGN.md section 7 only shows for an ordinary user.
+    // lock trap of docs/ARCHITECTURE.md section 9 only shows for an ordinary user.
     let root = unsafe { libc::geteuid() } == 0;
     let wrapper: &[&str] = if root {
         use std::os::unix::fs::PermissionsExt;

@@ -1,7 +1,7 @@
 //! The robot's end of the serial link: a pseudo-terminal pair.
 //!
-//! The simulator holds the master and also keeps the slave open (DESIGN.md
-//! section 7: with no slave open, poll on the master reports a hang-up at
+//! The simulator holds the master and also keeps the slave open
+//! (docs/ARCHITECTURE.md section 9: with no slave open, poll on the master reports a hang-up at
 //! once and reads fail, so the loop would have to back off instead of using
 //! poll as its timer). The driver opens the slave through the stable symlink
 //! `<log-dir>/robot.pty` (with `exclusive(false)`), as it would a real port.
@@ -128,7 +128,7 @@ impl Pty {
     /// Clears the exclusive flag (TIOCEXCL) a driver may have set. On a real
     /// port the last close clears it; here the simulator keeps the tty open,
     /// so a driver that set it and was killed would keep an ordinary user's
-    /// restarted driver out (EBUSY; DESIGN.md section 7). Called when the
+    /// restarted driver out (EBUSY; docs/ARCHITECTURE.md section 9). Called when the
     /// link is lost, i.e. when a real port would have been closed.
     pub fn release_exclusive(&self) -> io::Result<()> {
         // SAFETY: an argument-less ioctl on a descriptor we own.
