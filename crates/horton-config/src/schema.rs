@@ -257,21 +257,42 @@ impl Default for LoggerConfig {
     }
 }
 
-/// The simulated robot: its true plant and the faults it can inject.
+/// The simulated robot: its true plant, its thermocouples, its serial link and
+/// the faults it can inject. Every key is documented in `config/horton.toml`.
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct SimConfig {
     /// Plant integration step (and ground-truth row interval).
     #[serde(default = "default_sim_step_s")]
     pub step_s: f64,
-    /// Per-wire relative mismatch of the true a2 from the supervisor's model
-    /// (0.1 = the real wire heats 10% faster than the model says).
+    /// The true plant against the supervisor's model (see `horton-plant`'s
+    /// `WireParams`): relative error of the heating rate `b`
+    /// (0.1 = the real wire heats 10% faster than the model says) ...
     #[serde(default)]
-    pub a2_mismatch: Vec<f64>,
+    pub a2_mismatch: PerWire,
+    /// ... relative error of the time constant (the heating rate kept) ...
     #[serde(default)]
-    pub temp_noise_c: f64,
+    pub tau_mismatch: PerWire,
+    /// ... and the true ambient minus the model's, in C.
+    #[serde(default)]
+    pub ambient_offset_c: PerWire,
+    /// The thermocouple: Gaussian noise sigma (truncated at 3 sigma) ...
+    #[serde(default)]
+    pub temp_noise_c: PerWire,
+    /// ... readings truncated down to this step (0: none) ...
+    #[serde(default)]
+    pub temp_quant_c: PerWire,
+    /// ... and the first-order lag of the sensor behind the wire (0: none).
+    #[serde(default)]
+    pub temp_lag_s: PerWire,
     #[serde(default)]
     pub angle_noise_deg: f64,
+    /// Every byte on the pty takes 10 bit times at `robot.baud`, both ways.
+    #[serde(default = "default_serial_timing")]
+    pub serial_timing: bool,
+    /// A random delivery delay in [0, this] on every frame, both ways, in order.
+    #[serde(default)]
+    pub usb_latency_max_s: f64,
     #[serde(default)]
     pub seed: u64,
     #[serde(default)]
@@ -283,18 +304,101 @@ pub struct SimConfig {
 fn default_sim_step_s() -> f64 {
     0.001
 }
+fn default_serial_timing() -> bool {
+    true
+}
 
 impl Default for SimConfig {
     fn default() -> Self {
         Self {
             step_s: default_sim_step_s(),
-            a2_mismatch: Vec::new(),
-            temp_noise_c: 0.0,
+            a2_mismatch: PerWire::default(),
+            tau_mismatch: PerWire::default(),
+            ambient_offset_c: PerWire::default(),
+            temp_noise_c: PerWire::default(),
+            temp_quant_c: PerWire::default(),
+            temp_lag_s: PerWire::default(),
             angle_noise_deg: 0.0,
+            serial_timing: default_serial_timing(),
+            usb_latency_max_s: 0.0,
             seed: 0,
             push: Vec::new(),
             faults: SimFaultsConfig::default(),
         }
+    }
+}
+
+/// A number per wire: one value for every wire (`x = 0.1`), or a list in
+/// wire order L1+, L1-, ... S2- (`x = [0.1, ...]`, ten values; an empty list
+/// means 0 on every wire, as `a2_mismatch = []` always did).
+#[derive(Debug, Clone, PartialEq)]
+pub enum PerWire {
+    All(f64),
+    Each(Vec<f64>),
+}
+
+impl Default for PerWire {
+    fn default() -> Self {
+        PerWire::All(0.0)
+    }
+}
+
+impl PerWire {
+    /// The value of wire `i` (0 past the end of a short list, which the
+    /// validation refuses anyway).
+    pub fn get(&self, i: usize) -> f64 {
+        match self {
+            PerWire::All(x) => *x,
+            PerWire::Each(v) => v.get(i).copied().unwrap_or(0.0),
+        }
+    }
+
+    /// Every wire's value, in wire order.
+    pub fn values(&self) -> [f64; horton_msgs::SMA_COUNT] {
+        std::array::from_fn(|i| self.get(i))
+    }
+
+    /// The largest magnitude over the wires.
+    pub fn max_abs(&self) -> f64 {
+        self.values().iter().fold(0.0, |m, x| m.max(x.abs()))
+    }
+}
+
+impl Serialize for PerWire {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match self {
+            PerWire::All(x) => s.serialize_f64(*x),
+            PerWire::Each(v) => v.serialize(s),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for PerWire {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct Visitor;
+        impl<'de> serde::de::Visitor<'de> for Visitor {
+            type Value = PerWire;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("a number (every wire) or a list of numbers in wire order")
+            }
+            fn visit_f64<E: serde::de::Error>(self, x: f64) -> Result<PerWire, E> {
+                Ok(PerWire::All(x))
+            }
+            fn visit_i64<E: serde::de::Error>(self, x: i64) -> Result<PerWire, E> {
+                Ok(PerWire::All(x as f64))
+            }
+            fn visit_u64<E: serde::de::Error>(self, x: u64) -> Result<PerWire, E> {
+                Ok(PerWire::All(x as f64))
+            }
+            fn visit_seq<A: serde::de::SeqAccess<'de>>(self, mut seq: A) -> Result<PerWire, A::Error> {
+                let mut v = Vec::new();
+                while let Some(x) = seq.next_element::<f64>()? {
+                    v.push(x);
+                }
+                Ok(PerWire::Each(v))
+            }
+        }
+        d.deserialize_any(Visitor)
     }
 }
 
@@ -333,16 +437,29 @@ pub struct SensorFaultConfig {
     pub wire: String,
     pub start_s: f64,
     pub end_s: f64,
-    /// "nan", "out_of_range" or "frozen".
+    /// "nan", "out_of_range", "frozen", "detached" or "offset".
     pub kind: SensorFaultKind,
+    /// `frozen` only: the stuck reading toggles by this much every sample.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub flicker_c: Option<f64>,
+    /// `offset` only (and required there): added to the reading.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub offset_c: Option<f64>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum SensorFaultKind {
+    /// Reads NaN (the amplifier reports an open circuit).
     Nan,
+    /// Reads a number outside the supervisor's valid range.
     OutOfRange,
+    /// Stuck at the reading it had when the fault began (optionally flickering).
     Frozen,
+    /// Off its wire: reads the true ambient plus the sensor's noise.
+    Detached,
+    /// A constant error `offset_c` added to the reading.
+    Offset,
 }
 
 /// Restart policy of one service under `horton up`.

@@ -2,7 +2,7 @@
 //! positive times. Safety conditions (gamma, the wire models) are not checked
 //! here: that is `horton verify`'s job, with its own exit code.
 
-use crate::{Config, ConfigError};
+use crate::{Config, ConfigError, PerWire, SensorFaultKind};
 use horton_msgs::{LIMB_COUNT, LIMB_NAMES, SMA_COUNT, SMA_NAMES};
 use std::path::Path;
 
@@ -73,6 +73,44 @@ fn probability(file: &Path, key: &str, x: f64) -> Result<(), ConfigError> {
             key,
             format!("must be a probability in [0, 1], got {x}"),
         ))
+    }
+}
+
+/// A per-wire key: a scalar, or a list of exactly one value per wire (or
+/// empty: 0 on every wire); every value must pass `ok` (said as `what`). The
+/// error names the key, the list index and the wire.
+fn per_wire(
+    file: &Path,
+    key: &str,
+    value: &PerWire,
+    ok: impl Fn(f64) -> bool,
+    what: &str,
+) -> Result<(), ConfigError> {
+    match value {
+        PerWire::All(x) if !ok(*x) => Err(key_error(
+            file,
+            key,
+            format!("must be {what} (every wire), got {x}"),
+        )),
+        PerWire::All(_) => Ok(()),
+        PerWire::Each(v) if !v.is_empty() && v.len() != SMA_COUNT => Err(key_error(
+            file,
+            key,
+            format!(
+                "expected one number for every wire or a list of {SMA_COUNT} (wire order {}), \
+                 found a list of {}",
+                SMA_NAMES.join(" "),
+                v.len()
+            ),
+        )),
+        PerWire::Each(v) => match v.iter().position(|&x| !ok(x)) {
+            Some(i) => Err(key_error(
+                file,
+                format!("{key}[{i}]"),
+                format!("wire {}: must be {what}, got {}", SMA_NAMES[i], v[i]),
+            )),
+            None => Ok(()),
+        },
     }
 }
 
@@ -202,18 +240,17 @@ pub fn check(c: &Config, file: &Path) -> Result<(), ConfigError> {
 
     let sim = &c.sim;
     positive(file, "sim.step_s", sim.step_s)?;
-    if !sim.a2_mismatch.is_empty() && sim.a2_mismatch.len() != SMA_COUNT {
-        return Err(key_error(
-            file,
-            "sim.a2_mismatch",
-            format!(
-                "expected {SMA_COUNT} values (wire order) or none, found {}",
-                sim.a2_mismatch.len()
-            ),
-        ));
-    }
-    non_negative(file, "sim.temp_noise_c", sim.temp_noise_c)?;
+    let above_minus_one = |x: f64| x > -1.0;
+    let any = |_: f64| true;
+    let at_least_zero = |x: f64| x >= 0.0;
+    per_wire(file, "sim.a2_mismatch", &sim.a2_mismatch, above_minus_one, "> -1")?;
+    per_wire(file, "sim.tau_mismatch", &sim.tau_mismatch, above_minus_one, "> -1")?;
+    per_wire(file, "sim.ambient_offset_c", &sim.ambient_offset_c, any, "finite")?;
+    per_wire(file, "sim.temp_noise_c", &sim.temp_noise_c, at_least_zero, ">= 0")?;
+    per_wire(file, "sim.temp_quant_c", &sim.temp_quant_c, at_least_zero, ">= 0")?;
+    per_wire(file, "sim.temp_lag_s", &sim.temp_lag_s, at_least_zero, ">= 0")?;
     non_negative(file, "sim.angle_noise_deg", sim.angle_noise_deg)?;
+    non_negative(file, "sim.usb_latency_max_s", sim.usb_latency_max_s)?;
     for (k, p) in sim.push.iter().enumerate() {
         if Config::limb_index(&p.limb).is_none() {
             return Err(key_error(
@@ -258,6 +295,25 @@ pub fn check(c: &Config, file: &Path) -> Result<(), ConfigError> {
                 file,
                 format!("sim.faults.sensor[{k}].end_s"),
                 "must be after start_s",
+            ));
+        }
+        let is_offset = f.kind == SensorFaultKind::Offset;
+        if is_offset != f.offset_c.is_some() {
+            return Err(key_error(
+                file,
+                format!("sim.faults.sensor[{k}].offset_c"),
+                if is_offset {
+                    format!("wire {}: kind \"offset\" needs offset_c (C)", f.wire)
+                } else {
+                    format!("wire {}: offset_c is for kind \"offset\" only", f.wire)
+                },
+            ));
+        }
+        if f.flicker_c.is_some() && f.kind != SensorFaultKind::Frozen {
+            return Err(key_error(
+                file,
+                format!("sim.faults.sensor[{k}].flicker_c"),
+                format!("wire {}: flicker_c is for kind \"frozen\" only", f.wire),
             ));
         }
     }

@@ -12,7 +12,8 @@
 //! - [`params`]: the true plant, with [`PlantParams::horton_default`].
 //! - [`push`]: scripted external pushes.
 //! - [`plant`]: the integration.
-//! - [`sensors`]: measurement with seeded noise.
+//! - [`sensors`]: thermocouples (lagged bead, truncated noise, quantisation,
+//!   offset, detached) and bend sensors, seeded.
 
 pub mod activation;
 pub mod params;
@@ -25,5 +26,8 @@ pub use activation::Activation;
 pub use params::{LimbParams, PlantParams, PlantParamsError, WireParams};
 pub use plant::{Plant, clamp_duty};
 pub use push::{Push, push_offset_deg};
-pub use sensors::{Measurement, SensorNoise, Sensors};
+pub use sensors::{
+    Measurement, NOISE_TRUNCATION_SIGMA, SensorModel, Sensors, Thermocouple, ThermocoupleCondition,
+    floor_to_step,
+};
 pub use thermal::WireThermal;

@@ -9,23 +9,68 @@ use crate::push::Push;
 use crate::thermal::WireThermal;
 
 /// One wire of the true plant.
+///
+/// The nominal model `(a1, a2, a3)` at `dt` is read in continuous time as
+/// `dT/dt = b u - (T - T_a) / tau` with `tau = -dt / ln a1`,
+/// `T_a = a3 / (1 - a1)` and `b = a2 / ((1 - a1) tau)` (the heating rate at
+/// full duty, C/s). The true wire has `b' = b (1 + a2_mismatch)`,
+/// `tau' = tau (1 + tau_mismatch)` and `T_a' = T_a + ambient_offset_c`
+/// (the lead's fixed interface between simulator and supervisor).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct WireParams {
     /// The nominal model (what the supervisor's config says).
     pub thermal: WireThermal,
-    /// Relative mismatch of the true `a2` from the nominal one: the real
-    /// wire heats with `a2 (1 + a2_mismatch)` (0.1 = 10% faster than the
-    /// supervisor thinks). Must be > -1.
+    /// Relative error of the true heating rate `b` (0.1 = 10% faster than
+    /// the supervisor thinks; at an unchanged tau this scales `a2` alone).
+    /// Must be > -1.
     pub a2_mismatch: f64,
+    /// Relative error of the true time constant, the heating rate kept (the
+    /// wire cools slower for > 0). Must be > -1.
+    pub tau_mismatch: f64,
+    /// True ambient minus the model's, C.
+    pub ambient_offset_c: f64,
+    /// First-order lag of the wire's thermocouple bead behind the wire, s
+    /// (0: the bead is the wire's temperature). Must be >= 0.
+    pub sensor_lag_s: f64,
     pub activation: Activation,
 }
 
 impl WireParams {
-    /// The model the plant really integrates.
+    /// The nominal wire with no mismatch and no sensor lag.
+    pub const fn exact(thermal: WireThermal, activation: Activation) -> Self {
+        Self {
+            thermal,
+            a2_mismatch: 0.0,
+            tau_mismatch: 0.0,
+            ambient_offset_c: 0.0,
+            sensor_lag_s: 0.0,
+            activation,
+        }
+    }
+
+    /// The model the plant really integrates, at the nominal model's step.
     pub fn true_thermal(&self) -> WireThermal {
+        let n = &self.thermal;
+        let ambient_c = n.ambient_c() + self.ambient_offset_c;
+        if n.a1 == 0.0 {
+            // No memory over a step (tau = 0): only the gain and the
+            // ambient can be off.
+            return WireThermal {
+                a2: n.a2 * (1.0 + self.a2_mismatch),
+                a3: ambient_c,
+                ..*n
+            };
+        }
+        let tau_s = n.tau_s();
+        let rate_c_per_s = n.a2 / ((1.0 - n.a1) * tau_s);
+        let true_tau_s = tau_s * (1.0 + self.tau_mismatch);
+        let true_rate = rate_c_per_s * (1.0 + self.a2_mismatch);
+        let a1 = (-n.dt_s / true_tau_s).exp();
         WireThermal {
-            a2: self.thermal.a2 * (1.0 + self.a2_mismatch),
-            ..self.thermal
+            a1,
+            a2: true_rate * true_tau_s * (1.0 - a1),
+            a3: ambient_c * (1.0 - a1),
+            dt_s: n.dt_s,
         }
     }
 }
@@ -96,14 +141,10 @@ impl PlantParams {
     /// | S2 | 20 | 0.5 | -3 | bent a little as the weight shifts |
     ///
     /// Every limb starts at rest (`-gravity_deg`, both wires at ambient).
-    /// No mismatch, no pushes, 1 ms step.
+    /// No mismatch, no sensor lag, no pushes, 1 ms step.
     pub fn horton_default() -> Self {
         let thermal = WireThermal::from_physical(TAU_S, AMBIENT_C, FULL_DUTY_C, FIT_DT_S);
-        let wire = WireParams {
-            thermal,
-            a2_mismatch: 0.0,
-            activation: ACTIVATION,
-        };
+        let wire = WireParams::exact(thermal, ACTIVATION);
         let limb = |max_bend_deg: f64, tau_s: f64, gravity_deg: f64| LimbParams {
             max_bend_deg,
             tau_s,
@@ -139,10 +180,21 @@ impl PlantParams {
                     p.thermal
                 ));
             }
-            if !(p.a2_mismatch.is_finite() && p.a2_mismatch > -1.0) {
+            for (key, x) in [("a2_mismatch", p.a2_mismatch), ("tau_mismatch", p.tau_mismatch)] {
+                if !(x.is_finite() && x > -1.0) {
+                    return err(format!("wire {name}: {key} = {x} must be > -1"));
+                }
+            }
+            if !p.ambient_offset_c.is_finite() {
                 return err(format!(
-                    "wire {name}: a2_mismatch = {} must be > -1",
-                    p.a2_mismatch
+                    "wire {name}: ambient_offset_c = {} must be finite",
+                    p.ambient_offset_c
+                ));
+            }
+            if !(p.sensor_lag_s.is_finite() && p.sensor_lag_s >= 0.0) {
+                return err(format!(
+                    "wire {name}: sensor_lag_s = {} must be >= 0",
+                    p.sensor_lag_s
                 ));
             }
             if !p.activation.is_valid() {
@@ -235,6 +287,41 @@ mod tests {
         let mut p = PlantParams::horton_default();
         p.step_s = 0.0;
         assert!(p.validate().unwrap_err().0.contains("step_s"));
+    }
+
+    /// Interface 1 of this round: `tau' = tau (1 + tau_mismatch)`,
+    /// `b' = b (1 + a2_mismatch)`, `T_a' = T_a + ambient_offset_c`; so the
+    /// true equilibria are `T_a'` and `T_a' + b' tau'`.
+    #[test]
+    fn true_plant_has_the_interfaces_time_constant_rate_and_equilibria() {
+        let p = PlantParams::horton_default();
+        let n = p.wires[0].thermal;
+        let (tau, ta) = (n.tau_s(), n.ambient_c());
+        let b = n.a2 / ((1.0 - n.a1) * tau);
+        for (ma, mt, off) in [
+            (0.1, -0.1, 3.0),
+            (-0.1, 0.1, -3.0),
+            (0.0, 0.25, 0.0),
+            (0.05, 0.0, 1.5),
+        ] {
+            let w = WireParams {
+                a2_mismatch: ma,
+                tau_mismatch: mt,
+                ambient_offset_c: off,
+                ..p.wires[0]
+            };
+            let t = w.true_thermal();
+            assert!(t.is_valid());
+            assert_eq!(t.dt_s, n.dt_s);
+            let (tau2, b2) = (tau * (1.0 + mt), b * (1.0 + ma));
+            assert!((t.tau_s() - tau2).abs() < 1e-9, "{ma} {mt}: tau {}", t.tau_s());
+            assert!((t.ambient_c() - (ta + off)).abs() < 1e-9);
+            assert!((t.full_duty_c() - (ta + off + b2 * tau2)).abs() < 1e-9);
+            // The heating rate from ambient at full duty, from one step.
+            let rate = (t.step(t.ambient_c(), 1.0) - t.ambient_c()) / n.dt_s;
+            // One step of dt heats by b (1 - e^(-x))/x, x = dt / tau, ~ b (1 - x / 2).
+            assert!((rate / b2 - 1.0).abs() < n.dt_s / tau2, "{rate} vs {b2}");
+        }
     }
 
     #[test]
