@@ -9,6 +9,7 @@
 //! - [`hold`]: the command hold (zero every output after `hold_ms`);
 //! - [`faults`]: line corruption, command delays, thermocouple faults;
 //! - [`truth`]: the ground-truth CSV's format, and its reader for tests;
+//! - [`serial`]: the time bytes take on the link (baud, USB latency);
 //! - [`link`], [`report`]: what the shell prints about the link.
 
 pub mod faults;
@@ -17,6 +18,7 @@ pub mod link;
 pub mod params;
 pub mod report;
 pub mod robot;
+pub mod serial;
 pub mod truth;
 
 pub use params::{RobotSettings, plant_params};

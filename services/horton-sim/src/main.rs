@@ -309,15 +309,11 @@ fn announce(
             config.robot.protocol_version
         );
     }
-    if let Some(m) = params::describe_mismatch(plant) {
+    for m in params::describe_mismatch(plant) {
         println!("horton-sim: {m}");
     }
-    if s.noise.temp_std_c > 0.0 || s.noise.tip_angle_std_deg > 0.0 {
-        println!(
-            "horton-sim: sensor noise: thermocouples {} C, tip angles {} deg (sd), seed {}",
-            s.noise.temp_std_c, s.noise.tip_angle_std_deg, s.noise.seed
-        );
-    }
+    println!("horton-sim: {}", params::describe_sensors(&s.sensors));
+    println!("horton-sim: {}", params::describe_link(&s.link));
     let injected = faults::describe(config);
     if injected.is_empty() {
         println!("horton-sim: no faults injected");

@@ -1,15 +1,19 @@
 //! The robot's behaviour with time passed in: frames, the hold, command
 //! timing, faults, catch-up and resume. No clock, no pty.
+//!
+//! Most tests make their point on an ideal robot (exact plant, perfect
+//! sensors, instant link: [`config`]); the realistic default profile has
+//! its own tests at the end.
 
 use std::path::Path;
 
-use horton_config::{Config, SensorFaultKind};
+use horton_config::{Config, PerWire};
 use horton_msgs::{LIMB_COUNT, SMA_COUNT};
-use horton_plant::Plant;
+use horton_plant::{Plant, SensorModel};
 use horton_protocol::{
     CommandFrame, Decoder, FIXED_INVALID, HostFrame, RobotFrame, SensorFrame, WireFrame,
 };
-use horton_sim::faults::SensorFault;
+use horton_sim::faults::{SensorFault, SensorFaultEffect};
 use horton_sim::truth::TruthRow;
 use horton_sim::{Outbox, Robot, RobotSettings, plant_params};
 
@@ -19,9 +23,28 @@ const RUN_START: u64 = 100_000 * MS;
 const BOOT: u64 = 100_500 * MS;
 const START: u64 = 101_000 * MS;
 
-fn config() -> Config {
+fn default_config() -> Config {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/horton.toml");
     horton_config::load(&path).expect("the default config loads")
+}
+
+/// The default config with an ideal `[sim]`: the plant is the model, the
+/// sensors are perfect, the link is instant.
+fn config() -> Config {
+    let mut c = default_config();
+    for k in [
+        &mut c.sim.a2_mismatch,
+        &mut c.sim.tau_mismatch,
+        &mut c.sim.ambient_offset_c,
+        &mut c.sim.temp_noise_c,
+        &mut c.sim.temp_quant_c,
+        &mut c.sim.temp_lag_s,
+    ] {
+        *k = PerWire::All(0.0);
+    }
+    c.sim.serial_timing = false;
+    c.sim.usb_latency_max_s = 0.0;
+    c
 }
 
 fn settings() -> RobotSettings {
@@ -286,16 +309,16 @@ fn delayed_commands_apply_late_and_in_order() {
 #[test]
 fn scripted_thermocouple_faults_show_in_the_frames_only() {
     let mut s = settings();
-    let fault = |wire, kind| SensorFault {
+    let fault = |wire, effect| SensorFault {
         wire,
         start_s: 1.05,
         end_s: 1.15,
-        kind,
+        effect,
     };
     s.sensor_faults = vec![
-        fault(0, SensorFaultKind::Frozen),
-        fault(1, SensorFaultKind::Nan),
-        fault(2, SensorFaultKind::OutOfRange),
+        fault(0, SensorFaultEffect::Frozen { flicker_c: 0.0 }),
+        fault(1, SensorFaultEffect::Nan),
+        fault(2, SensorFaultEffect::OutOfRange),
     ];
     let mut r = robot_with(s);
     let mut out = Outbox::default();
@@ -434,8 +457,7 @@ fn garbage_between_frames_costs_at_most_the_frame_it_touches() {
 fn noise_is_seeded_and_stays_off_the_truth() {
     let run = |seed: u64| {
         let mut s = settings();
-        s.noise.temp_std_c = 0.5;
-        s.noise.seed = seed;
+        s.sensors = SensorModel::with_temp_noise(0.5, seed);
         let mut r = robot_with(s);
         let mut out = Outbox::default();
         advance_in_periods(&mut r, START + 500 * MS, &mut out);
