@@ -478,3 +478,306 @@ fn noise_is_seeded_and_stays_off_the_truth() {
     assert!((mean - 25.0).abs() < 0.25, "{mean}");
     assert!(a.iter().any(|&c| c != 2500));
 }
+
+// ---- Serial timing, USB latency, the new sensor faults, the realistic profile.
+
+use horton_protocol::{COMMAND_FRAME_MAX_WIRE_BYTES, SENSOR_FRAME_MAX_WIRE_BYTES};
+use horton_sim::serial::LinkTiming;
+
+fn timed(latency_max_ns: u64) -> RobotSettings {
+    let mut s = settings();
+    s.link = LinkTiming {
+        baud: Some(115_200),
+        latency_max_ns,
+    };
+    s
+}
+
+/// 10 bits per byte at 115200 baud, rounded up.
+fn wire_ns(bytes: usize) -> u64 {
+    (bytes as u64 * 10 * 1_000_000_000).div_ceil(115_200)
+}
+
+/// Wakes as the shell does (at `next_wake_ns`) until `until_ns`; returns
+/// each sensor frame with the instant it reached the host.
+fn timed_frames(r: &mut Robot, until_ns: u64) -> Vec<(SensorFrame, u64)> {
+    let mut got = Vec::new();
+    let mut d = Decoder::<RobotFrame>::new();
+    let mut out = Outbox::default();
+    while r.next_wake_ns() <= until_ns {
+        let t = r.next_wake_ns();
+        r.advance_to(t, &mut out);
+        d.feed(&out.tx, |f| {
+            if let RobotFrame::Sensor(s) = f {
+                got.push((s, t));
+            }
+        });
+        out.clear();
+    }
+    got
+}
+
+/// The run-time instant a frame was stamped at, from its robot clock.
+fn stamp_ns(f: &SensorFrame) -> u64 {
+    BOOT + u64::from(f.mcu_time_us) * 1000
+}
+
+#[test]
+fn with_serial_timing_a_sensor_frame_reaches_the_host_one_wire_time_after_its_stamp() {
+    assert_eq!(SENSOR_FRAME_MAX_WIRE_BYTES, 48);
+    let mut r = robot_with(timed(0));
+    let got = timed_frames(&mut r, START + 200 * MS);
+    assert_eq!(got.len(), 20, "frames stamped at 0..190 ms, each 4.17 ms later at the host");
+    for (k, (f, at)) in got.iter().enumerate() {
+        assert_eq!(f.seq, k as u32);
+        assert_eq!(stamp_ns(f), START + k as u64 * 10 * MS, "stamped when measured");
+        assert_eq!(*at, stamp_ns(f) + wire_ns(48), "frame {k}");
+    }
+    // The shell's next wake-up is the next frame's arrival, not its stamp.
+    assert_eq!(r.next_wake_ns(), START + 200 * MS + wire_ns(48));
+}
+
+#[test]
+fn with_serial_timing_a_command_counts_from_the_arrival_of_its_last_byte() {
+    let mut r = robot_with(timed(0));
+    let mut out = Outbox::default();
+    let at = START + 5 * MS + 300_000;
+    let bytes = command(wire0(1.0));
+    assert_eq!(bytes.len(), COMMAND_FRAME_MAX_WIRE_BYTES);
+    r.receive(at, &bytes, &mut out);
+    let arrival = at + wire_ns(32);
+    assert_eq!(r.duty()[0], 0.0, "not yet through the UART");
+    r.advance_to(arrival - 1, &mut out);
+    assert_eq!(r.duty()[0], 0.0, "1 ns before the last byte");
+    r.advance_to(arrival, &mut out);
+    assert_eq!(r.duty()[0], 1.0, "applied at the last byte");
+    r.advance_to(START + 60 * MS, &mut out);
+    // The hold runs from the arrival: on from the boundary after it, off at
+    // the last boundary before arrival + hold.
+    let on: Vec<u64> = out.rows.iter().filter(|r| r.duty[0] > 0.0).map(|r| r.mono_ns).collect();
+    assert_eq!(*on.first().unwrap(), START + 9 * MS, "arrival at 8.08 ms");
+    assert_eq!(*on.last().unwrap(), START + 27 * MS, "hold lapses at 28.08 ms");
+    assert!(out.rows.iter().filter(|r| r.mono_ns >= arrival + 20 * MS).all(|r| r.duty[0] == 0.0));
+}
+
+#[test]
+fn with_serial_timing_commands_queue_behind_each_other() {
+    let mut r = robot_with(timed(0));
+    let mut out = Outbox::default();
+    let at = START + 2 * MS;
+    let mut bytes = HostFrame::Command(CommandFrame::from_duty(1, &wire0(0.25))).to_wire();
+    bytes.extend(HostFrame::Command(CommandFrame::from_duty(2, &wire0(0.5))).to_wire());
+    bytes.extend(HostFrame::Command(CommandFrame::from_duty(3, &wire0(0.75))).to_wire());
+    r.receive(at, &bytes, &mut out);
+    for (k, u) in [(1u64, 0.25f32), (2, 0.5), (3, 0.75)] {
+        let arrival = at + k * wire_ns(32);
+        r.advance_to(arrival - 2, &mut out);
+        assert_ne!(r.duty()[0], u, "command {k} before its last byte");
+        r.advance_to(arrival + 1, &mut out);
+        assert_eq!(r.duty()[0], u, "command {k} at {} ns", arrival - at);
+    }
+    // A second read while the UART is still busy queues behind the first.
+    r.receive(at + 3 * MS, &command(wire0(1.0)), &mut out);
+    r.advance_to(at + 4 * wire_ns(32) - 2, &mut out);
+    assert_eq!(r.duty()[0], 0.75);
+    r.advance_to(at + 4 * wire_ns(32) + 1, &mut out);
+    assert_eq!(r.duty()[0], 1.0);
+    assert_eq!(r.counters().commands_applied, 4);
+}
+
+#[test]
+fn with_serial_timing_a_hello_request_is_answered_after_both_wire_times() {
+    let mut r = robot_with(timed(0));
+    let mut out = Outbox::default();
+    r.boot(&mut out);
+    assert!(out.tx.is_empty(), "the boot hello is still on the wire");
+    let boot_hello = START + wire_ns(1) + wire_ns(horton_protocol::HELLO_FRAME_MAX_WIRE_BYTES);
+    assert_eq!(r.next_wake_ns(), START + wire_ns(1), "the idle delimiter first");
+    r.advance_to(boot_hello, &mut out);
+    assert_eq!(frames(&out.tx).len(), 1);
+    out.clear();
+    let at = START + 50 * MS + 123;
+    let req = HostFrame::HelloRequest.to_wire();
+    r.receive(at, &req, &mut out);
+    let arrived = at + wire_ns(req.len());
+    assert_eq!(r.next_wake_ns(), arrived, "wakes to answer it");
+    r.advance_to(arrived, &mut out);
+    // The sensor frame stamped at 50 ms is on the wire first: the hello
+    // queues behind it.
+    let hello_at = (START + 50 * MS + wire_ns(48)).max(arrived)
+        + wire_ns(horton_protocol::HELLO_FRAME_MAX_WIRE_BYTES);
+    r.advance_to(hello_at - 1, &mut out);
+    assert!(!frames(&out.tx).iter().any(|f| matches!(f, RobotFrame::Hello(_))));
+    r.advance_to(hello_at, &mut out);
+    assert!(frames(&out.tx).iter().any(|f| matches!(f, RobotFrame::Hello(_))));
+}
+
+#[test]
+fn usb_latency_is_bounded_and_keeps_the_order_both_ways() {
+    let max = 5 * MS;
+    let mut r = robot_with(timed(max));
+    let got = timed_frames(&mut r, START + 2000 * MS);
+    assert!(got.len() >= 199, "{}", got.len());
+    let mut extra = Vec::new();
+    for w in got.windows(2) {
+        assert_eq!(w[1].0.seq, w[0].0.seq + 1, "in order, none lost");
+        assert!(w[1].1 >= w[0].1);
+    }
+    for (f, at) in &got {
+        let e = at - stamp_ns(f) - wire_ns(48);
+        assert!(e <= max, "{e} ns of latency");
+        extra.push(e);
+    }
+    assert!(extra.iter().any(|&e| e > 4 * MS) && extra.iter().any(|&e| e < MS));
+    assert!(r.latency_delayed().0 > 150);
+    // Commands: duties 0.1 .. 1.0 sent back to back every 3 ms arrive in
+    // order, each no later than its wire time plus the maximum latency.
+    let mut r = robot_with(timed(max));
+    let mut out = Outbox::default();
+    let mut seen = Vec::new();
+    for k in 1..=10u64 {
+        let at = START + k * 3 * MS;
+        r.receive(at, &command(wire0(k as f32 / 10.0)), &mut out);
+        for t in (at..at + 3 * MS).step_by(100_000) {
+            r.advance_to(t, &mut out);
+            let u = r.duty()[0];
+            if u > 0.0 && seen.last() != Some(&u) {
+                seen.push(u);
+            }
+        }
+    }
+    // The last one is in at its wire time plus the maximum latency at the latest.
+    r.advance_to(START + 30 * MS + wire_ns(32) + max, &mut out);
+    assert_eq!(r.duty()[0], 1.0);
+    if seen.last() != Some(&r.duty()[0]) {
+        seen.push(r.duty()[0]);
+    }
+    assert!(seen.windows(2).all(|w| w[0] < w[1]), "reordered: {seen:?}");
+    assert_eq!(*seen.last().unwrap(), 1.0);
+    assert!(r.latency_delayed().1 >= 9);
+}
+
+fn fault(wire: usize, effect: SensorFaultEffect) -> SensorFault {
+    SensorFault {
+        wire,
+        start_s: 1.05,
+        end_s: 1.5,
+        effect,
+    }
+}
+
+/// Full duty on wires 0..3 every 10 ms for 0.5 s, the frames collected.
+fn heat_with_faults(s: RobotSettings) -> (Vec<SensorFrame>, Vec<TruthRow>) {
+    let mut r = robot_with(s);
+    let mut out = Outbox::default();
+    let mut got = Vec::new();
+    let mut duty = [0.0f32; SMA_COUNT];
+    duty[..4].fill(1.0);
+    for k in 0..50 {
+        r.receive(START + k * 10 * MS + MS, &command(duty), &mut out);
+        r.advance_to(START + k * 10 * MS + 5 * MS, &mut out);
+        got.extend(sensors(&out.tx));
+        out.tx.clear();
+    }
+    (got, out.rows)
+}
+
+#[test]
+fn a_detached_thermocouple_reads_the_true_ambient_while_its_wire_heats() {
+    let mut c = config();
+    c.sim.ambient_offset_c = PerWire::All(2.0);
+    let mut s = RobotSettings::from_config(&c, RUN_START, BOOT).unwrap();
+    s.sensor_faults = vec![fault(1, SensorFaultEffect::Detached)];
+    let mut r = Robot::new(plant_params(&c), s, START, None).unwrap();
+    let ambient = r.plant().ambient_c()[1];
+    assert!((ambient - 27.0).abs() < 0.01, "{ambient}");
+    let mut out = Outbox::default();
+    let mut got = Vec::new();
+    let mut duty = [0.0f32; SMA_COUNT];
+    duty[1] = 1.0;
+    for k in 0..50 {
+        r.receive(START + k * 10 * MS + MS, &command(duty), &mut out);
+        r.advance_to(START + k * 10 * MS + 5 * MS, &mut out);
+        got.extend(sensors(&out.tx));
+        out.tx.clear();
+    }
+    let truth = |f: &SensorFrame| {
+        let ns = START + f.seq as u64 * 10 * MS;
+        out.rows.iter().find(|r| r.mono_ns == ns).unwrap().temps_c[1]
+    };
+    for f in &got {
+        let t_s = 1.0 + f.seq as f64 * 0.01;
+        let reading = f.temperature_c()[1] as f64;
+        if (1.05..1.5).contains(&t_s) {
+            assert!((reading - ambient).abs() < 0.011, "detached: {reading}");
+        } else {
+            assert!((reading - truth(f)).abs() < 0.011, "attached: {reading} vs {}", truth(f));
+        }
+    }
+    let last = got.last().unwrap();
+    assert!(truth(last) > ambient + 15.0, "the wire heated meanwhile");
+}
+
+#[test]
+fn an_offset_adds_to_the_reading_and_a_flicker_toggles_a_stuck_one() {
+    let mut s = settings();
+    s.sensor_faults = vec![
+        fault(2, SensorFaultEffect::Offset { offset_c: -1.5 }),
+        fault(3, SensorFaultEffect::Frozen { flicker_c: 0.75 }),
+    ];
+    let (with, rows) = heat_with_faults(s);
+    let (without, _) = heat_with_faults(settings());
+    let mut stuck = None;
+    for (f, g) in with.iter().zip(&without) {
+        let t_s = 1.0 + f.seq as f64 * 0.01;
+        let (a, b) = (f.temperature_centi_c, g.temperature_centi_c);
+        if !(1.05..1.5).contains(&t_s) {
+            assert_eq!(a, b, "seq {}", f.seq);
+            continue;
+        }
+        assert_eq!(a[2], b[2] - 150, "offset -1.5 C at seq {}", f.seq);
+        let s0 = *stuck.get_or_insert(a[3]);
+        let k = f.seq - 5;
+        assert_eq!(a[3], if k % 2 == 1 { s0 + 75 } else { s0 }, "flicker at seq {}", f.seq);
+        assert_eq!(a[0], b[0]);
+    }
+    // The stuck wire kept heating underneath.
+    assert!(rows.last().unwrap().temps_c[3] > stuck.unwrap() as f64 / 100.0 + 10.0);
+}
+
+#[test]
+fn the_default_profile_reads_on_a_quarter_degree_grid_behind_the_lagged_bead() {
+    let c = default_config();
+    let s = RobotSettings::from_config(&c, RUN_START, BOOT).unwrap();
+    let mut r = Robot::new(plant_params(&c), s, START, None).unwrap();
+    let mut out = Outbox::default();
+    let mut d = Decoder::<RobotFrame>::new();
+    let mut worst_below_truth: f64 = 0.0;
+    for k in 0..100u64 {
+        let stamp = START + k * 10 * MS;
+        r.receive(stamp.saturating_sub(7 * MS).max(START), &command([1.0; SMA_COUNT]), &mut out);
+        r.advance_to(stamp, &mut out);
+        // The frame stamped now reads the bead as it is now.
+        let bead = r.plant().sensor_temps_c();
+        let wire = r.plant().temps_c();
+        r.advance_to(stamp + 5 * MS, &mut out);
+        let mut frames = Vec::new();
+        d.feed(&out.tx, |f| {
+            if let RobotFrame::Sensor(s) = f {
+                frames.push(s);
+            }
+        });
+        out.tx.clear();
+        let f = frames.iter().find(|f| stamp_ns(f) == stamp).expect("this stamp's frame");
+        for w in 0..SMA_COUNT {
+            let reading = f.temperature_centi_c[w];
+            assert_eq!(reading % 25, 0, "wire {w}: {reading} off the 0.25 C grid");
+            let e = reading as f64 / 100.0 - bead[w];
+            // 3 sigma of 0.1 C above at most; 3 sigma plus a step below.
+            assert!(e <= 0.3 + 1e-9 && e >= -0.55 - 1e-9, "wire {w} at {k}: {e}");
+            worst_below_truth = worst_below_truth.max(wire[w] - reading as f64 / 100.0);
+        }
+    }
+    // Heating at full duty, the 0.1 s lag reads several degrees behind.
+    assert!(worst_below_truth > 3.0, "{worst_below_truth}");
+}
