@@ -26,6 +26,37 @@ fn config_path() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/horton.toml")
 }
 
+/// The default config with some `[sim]` keys set otherwise (each replaces
+/// its line in the `[sim]` table), written into `dir`.
+fn sim_config(dir: &Path, overrides: &[(&str, &str)]) -> PathBuf {
+    let text = std::fs::read_to_string(config_path()).unwrap();
+    let sim_at = text.find("\n[sim]\n").expect("a [sim] table");
+    let (head, tail) = text.split_at(sim_at);
+    let mut tail = tail.to_string();
+    for (key, value) in overrides {
+        let at = tail
+            .find(&format!("\n{key} "))
+            .unwrap_or_else(|| panic!("no key {key} in [sim]"));
+        let end = at + 1 + tail[at + 1..].find('\n').unwrap();
+        tail.replace_range(at + 1..end, &format!("{key} = {value}"));
+    }
+    let path = dir.join("sim.toml");
+    std::fs::write(&path, format!("{head}{tail}")).unwrap();
+    path
+}
+
+/// An ideal robot: the plant is the model, the sensors are perfect and the
+/// link is instant, for tests whose point is the protocol or the hold alone.
+const IDEAL: &[(&str, &str)] = &[
+    ("a2_mismatch", "0.0"),
+    ("tau_mismatch", "0.0"),
+    ("ambient_offset_c", "0.0"),
+    ("temp_noise_c", "0.0"),
+    ("temp_quant_c", "0.0"),
+    ("temp_lag_s", "0.0"),
+    ("serial_timing", "false"),
+];
+
 fn monotonic_ns() -> u64 {
     let mut ts = libc::timespec {
         tv_sec: 0,
@@ -337,7 +368,9 @@ fn heat_then_stop(link: &mut Link) -> (u64, (u64, u64), u64) {
 fn a_full_duty_command_heats_its_wire_and_the_hold_zeroes_it_in_time() {
     let _serial = serial();
     let dir = fresh_dir("hold");
-    let sim = Sim::start(&dir);
+    // The hold measured from the host's write: without serial timing, so
+    // that receipt is the write (the timed link has its own test below).
+    let sim = Sim::spawn(&dir, &[], &sim_config(&dir, IDEAL), &[]);
     sim.wait_ready(1);
     let mut link = Link::open(&sim.link());
     link.hello();
@@ -425,6 +458,54 @@ fn a_full_duty_command_heats_its_wire_and_the_hold_zeroes_it_in_time() {
         prompt_cycle_seen,
         "three cycles without a delivery under one step"
     );
+    drop(sim);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn with_serial_timing_a_command_takes_its_wire_time_and_the_hold_runs_from_its_arrival() {
+    let _serial = serial();
+    let dir = fresh_dir("timed");
+    // The default profile: serial timing on at 115200 baud.
+    let sim = Sim::start(&dir);
+    sim.wait_ready(1);
+    assert!(
+        sim.log().contains("serial timing: 10 bits per byte at 115200 baud"),
+        "{}",
+        sim.log()
+    );
+    let mut link = Link::open(&sim.link());
+    link.hello();
+    // 32 bytes at 10 bits each: 2.778 ms before the robot has the command.
+    let wire_ns = (32u64 * 10 * 1_000_000_000).div_ceil(115_200);
+    for cycle in 0..3u32 {
+        let mut full = [0.0f32; 10];
+        full[5] = 1.0;
+        let (before, _) = link.send(&HostFrame::Command(CommandFrame::from_duty(cycle, &full)));
+        let all = rows_until(&dir, before + HOLD_NS + wire_ns + 100 * MS);
+        let on: Vec<&TruthRow> = all
+            .iter()
+            .filter(|r| r.mono_ns > before.saturating_sub(50 * MS) && r.duty[5] > 0.0)
+            .collect();
+        let first_on = on.first().expect("the command was applied").mono_ns;
+        let last_on = on.last().unwrap().mono_ns;
+        println!(
+            "cycle {cycle}: on {:.3} ms after the write (wire time {:.3} ms), held {:.0} ms",
+            (first_on as f64 - before as f64) / 1e6,
+            wire_ns as f64 / 1e6,
+            (last_on - first_on) as f64 / 1e6 + 1.0
+        );
+        // Never sooner than the last byte can arrive; the pty only adds delay.
+        assert!(first_on >= before + wire_ns, "applied before its last byte arrived");
+        // Held from the arrival: the boundary after the last on-row is at or
+        // after arrival + hold, so at or after write + wire + hold.
+        assert!(
+            last_on + 2 * STEP_NS > before + wire_ns + HOLD_NS,
+            "the hold did not run from the arrival"
+        );
+        assert!(last_on - first_on < HOLD_NS, "held longer than hold_ms");
+        std::thread::sleep(Duration::from_millis(100));
+    }
     drop(sim);
     let _ = std::fs::remove_dir_all(&dir);
 }
