@@ -390,7 +390,10 @@ impl<'de> Deserialize<'de> for PerWire {
             fn visit_u64<E: serde::de::Error>(self, x: u64) -> Result<PerWire, E> {
                 Ok(PerWire::All(x as f64))
             }
-            fn visit_seq<A: serde::de::SeqAccess<'de>>(self, mut seq: A) -> Result<PerWire, A::Error> {
+            fn visit_seq<A: serde::de::SeqAccess<'de>>(
+                self,
+                mut seq: A,
+            ) -> Result<PerWire, A::Error> {
                 let mut v = Vec::new();
                 while let Some(x) = seq.next_element::<f64>()? {
                     v.push(x);

@@ -243,12 +243,48 @@ pub fn check(c: &Config, file: &Path) -> Result<(), ConfigError> {
     let above_minus_one = |x: f64| x > -1.0;
     let any = |_: f64| true;
     let at_least_zero = |x: f64| x >= 0.0;
-    per_wire(file, "sim.a2_mismatch", &sim.a2_mismatch, above_minus_one, "> -1")?;
-    per_wire(file, "sim.tau_mismatch", &sim.tau_mismatch, above_minus_one, "> -1")?;
-    per_wire(file, "sim.ambient_offset_c", &sim.ambient_offset_c, any, "finite")?;
-    per_wire(file, "sim.temp_noise_c", &sim.temp_noise_c, at_least_zero, ">= 0")?;
-    per_wire(file, "sim.temp_quant_c", &sim.temp_quant_c, at_least_zero, ">= 0")?;
-    per_wire(file, "sim.temp_lag_s", &sim.temp_lag_s, at_least_zero, ">= 0")?;
+    per_wire(
+        file,
+        "sim.a2_mismatch",
+        &sim.a2_mismatch,
+        above_minus_one,
+        "> -1",
+    )?;
+    per_wire(
+        file,
+        "sim.tau_mismatch",
+        &sim.tau_mismatch,
+        above_minus_one,
+        "> -1",
+    )?;
+    per_wire(
+        file,
+        "sim.ambient_offset_c",
+        &sim.ambient_offset_c,
+        any,
+        "finite",
+    )?;
+    per_wire(
+        file,
+        "sim.temp_noise_c",
+        &sim.temp_noise_c,
+        at_least_zero,
+        ">= 0",
+    )?;
+    per_wire(
+        file,
+        "sim.temp_quant_c",
+        &sim.temp_quant_c,
+        at_least_zero,
+        ">= 0",
+    )?;
+    per_wire(
+        file,
+        "sim.temp_lag_s",
+        &sim.temp_lag_s,
+        at_least_zero,
+        ">= 0",
+    )?;
     non_negative(file, "sim.angle_noise_deg", sim.angle_noise_deg)?;
     non_negative(file, "sim.usb_latency_max_s", sim.usb_latency_max_s)?;
     for (k, p) in sim.push.iter().enumerate() {

@@ -39,7 +39,11 @@ fn a_scalar_means_every_wire_and_a_list_is_in_wire_order() {
     assert_eq!(c.sim.tau_mismatch.get(1), -0.1);
     assert_eq!(c.sim.tau_mismatch.get(9), 0.02);
     assert_eq!(c.sim.tau_mismatch.max_abs(), 0.1);
-    assert_eq!(c.sim.ambient_offset_c.values(), [-2.0; 10], "an integer is a number");
+    assert_eq!(
+        c.sim.ambient_offset_c.values(),
+        [-2.0; 10],
+        "an integer is a number"
+    );
     assert_eq!(c.sim.temp_lag_s.get(4), 0.2);
     // Left out: exact plant, perfect sensor, serial timing on.
     assert_eq!(c.sim.temp_noise_c, PerWire::All(0.0));
@@ -60,23 +64,43 @@ fn a_list_of_the_wrong_length_is_refused_naming_the_key() {
     let e = refused(&with_sim("tau_mismatch = [0.1, 0.2, 0.3]"));
     let msg = e.to_string();
     assert_eq!(e.key(), Some("sim.tau_mismatch"), "{msg}");
-    assert!(msg.contains("list of 10") && msg.contains("found a list of 3"), "{msg}");
+    assert!(
+        msg.contains("list of 10") && msg.contains("found a list of 3"),
+        "{msg}"
+    );
     assert!(msg.contains("L1+ L1- L2+"), "names the wire order: {msg}");
 }
 
 #[test]
 fn a_bad_value_is_refused_naming_the_key_and_the_wire() {
-    let e = refused(&with_sim(
-        "a2_mismatch = [0, 0, 0, 0, 0, 0, 0, -1.0, 0, 0]",
-    ));
+    let e = refused(&with_sim("a2_mismatch = [0, 0, 0, 0, 0, 0, 0, -1.0, 0, 0]"));
     let msg = e.to_string();
     assert_eq!(e.key(), Some("sim.a2_mismatch[7]"), "{msg}");
-    assert!(msg.contains("wire S1-") && msg.contains("> -1") && msg.contains("-1"), "{msg}");
+    assert!(
+        msg.contains("wire S1-") && msg.contains("> -1") && msg.contains("-1"),
+        "{msg}"
+    );
     for (keys, key, wire) in [
-        ("temp_noise_c = [0.1, 0.1, -0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1]", "sim.temp_noise_c[2]", "L2+"),
-        ("temp_quant_c = [0, 0, 0, 0, 0, 0, 0, 0, 0, -0.25]", "sim.temp_quant_c[9]", "S2-"),
-        ("temp_lag_s = [0, -1, 0, 0, 0, 0, 0, 0, 0, 0]", "sim.temp_lag_s[1]", "L1-"),
-        ("tau_mismatch = [0, 0, 0, 0, -2, 0, 0, 0, 0, 0]", "sim.tau_mismatch[4]", "L3+"),
+        (
+            "temp_noise_c = [0.1, 0.1, -0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1]",
+            "sim.temp_noise_c[2]",
+            "L2+",
+        ),
+        (
+            "temp_quant_c = [0, 0, 0, 0, 0, 0, 0, 0, 0, -0.25]",
+            "sim.temp_quant_c[9]",
+            "S2-",
+        ),
+        (
+            "temp_lag_s = [0, -1, 0, 0, 0, 0, 0, 0, 0, 0]",
+            "sim.temp_lag_s[1]",
+            "L1-",
+        ),
+        (
+            "tau_mismatch = [0, 0, 0, 0, -2, 0, 0, 0, 0, 0]",
+            "sim.tau_mismatch[4]",
+            "L3+",
+        ),
     ] {
         let e = refused(&with_sim(keys));
         assert_eq!(e.key(), Some(key), "{e}");
@@ -87,11 +111,16 @@ fn a_bad_value_is_refused_naming_the_key_and_the_wire() {
     assert!(e.to_string().contains("every wire"), "{e}");
     let e = refused(&with_sim("usb_latency_max_s = -0.001"));
     assert_eq!(e.key(), Some("sim.usb_latency_max_s"), "{e}");
-    let e = refused(&with_sim("ambient_offset_c = [1, 2, nan, 0, 0, 0, 0, 0, 0, 0]"));
+    let e = refused(&with_sim(
+        "ambient_offset_c = [1, 2, nan, 0, 0, 0, 0, 0, 0, 0]",
+    ));
     assert_eq!(e.key(), Some("sim.ambient_offset_c[2]"), "{e}");
     let e = refused(&with_sim("a2_mismatch = \"ten percent\""));
     assert_eq!(e.key(), Some("sim.a2_mismatch"), "{e}");
-    assert!(e.to_string().contains("a number (every wire) or a list"), "{e}");
+    assert!(
+        e.to_string().contains("a number (every wire) or a list"),
+        "{e}"
+    );
     let e = refused(&with_sim("serial_timing = 1"));
     assert_eq!(e.key(), Some("sim.serial_timing"), "{e}");
 }
@@ -111,9 +140,18 @@ fn the_new_sensor_fault_kinds_parse_with_their_parameters() {
     );
     let c = parse(&text, Path::new("x.toml")).unwrap();
     let f = &c.sim.faults.sensor;
-    assert_eq!((f[0].kind, f[0].flicker_c), (SensorFaultKind::Frozen, Some(0.5)));
-    assert_eq!((f[1].kind, f[1].offset_c), (SensorFaultKind::Detached, None));
-    assert_eq!((f[2].kind, f[2].offset_c), (SensorFaultKind::Offset, Some(-1.25)));
+    assert_eq!(
+        (f[0].kind, f[0].flicker_c),
+        (SensorFaultKind::Frozen, Some(0.5))
+    );
+    assert_eq!(
+        (f[1].kind, f[1].offset_c),
+        (SensorFaultKind::Detached, None)
+    );
+    assert_eq!(
+        (f[2].kind, f[2].offset_c),
+        (SensorFaultKind::Offset, Some(-1.25))
+    );
     assert_eq!((f[3].kind, f[3].flicker_c), (SensorFaultKind::Frozen, None));
 }
 
@@ -123,7 +161,10 @@ fn a_sensor_fault_parameter_on_the_wrong_kind_or_missing_is_refused() {
         "wire = \"L3+\"\nstart_s = 1.0\nend_s = 2.0\nkind = \"offset\"",
     ));
     assert_eq!(e.key(), Some("sim.faults.sensor[0].offset_c"), "{e}");
-    assert!(e.to_string().contains("wire L3+") && e.to_string().contains("needs offset_c"), "{e}");
+    assert!(
+        e.to_string().contains("wire L3+") && e.to_string().contains("needs offset_c"),
+        "{e}"
+    );
     let e = refused(&with_sensor_fault(
         "wire = \"L3+\"\nstart_s = 1.0\nend_s = 2.0\nkind = \"nan\"\noffset_c = 1.0",
     ));

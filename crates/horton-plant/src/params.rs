@@ -180,7 +180,10 @@ impl PlantParams {
                     p.thermal
                 ));
             }
-            for (key, x) in [("a2_mismatch", p.a2_mismatch), ("tau_mismatch", p.tau_mismatch)] {
+            for (key, x) in [
+                ("a2_mismatch", p.a2_mismatch),
+                ("tau_mismatch", p.tau_mismatch),
+            ] {
                 if !(x.is_finite() && x > -1.0) {
                     return err(format!("wire {name}: {key} = {x} must be > -1"));
                 }
@@ -314,7 +317,11 @@ mod tests {
             assert!(t.is_valid());
             assert_eq!(t.dt_s, n.dt_s);
             let (tau2, b2) = (tau * (1.0 + mt), b * (1.0 + ma));
-            assert!((t.tau_s() - tau2).abs() < 1e-9, "{ma} {mt}: tau {}", t.tau_s());
+            assert!(
+                (t.tau_s() - tau2).abs() < 1e-9,
+                "{ma} {mt}: tau {}",
+                t.tau_s()
+            );
             assert!((t.ambient_c() - (ta + off)).abs() < 1e-9);
             assert!((t.full_duty_c() - (ta + off + b2 * tau2)).abs() < 1e-9);
             // The heating rate from ambient at full duty, from one step.

@@ -264,7 +264,11 @@ mod tests {
             let w = plant.temps_c();
             for (wire, lag) in [(0, 0.1), (1, 0.5)] {
                 let want = bead_closed_form_c(t0, eq, tau, lag, t);
-                assert!((s[wire] - want).abs() < 1e-9, "wire {wire} at {t}: {} vs {want}", s[wire]);
+                assert!(
+                    (s[wire] - want).abs() < 1e-9,
+                    "wire {wire} at {t}: {} vs {want}",
+                    s[wire]
+                );
                 // A heating bead reads below its wire, never above.
                 assert!(s[wire] < w[wire]);
             }
@@ -280,7 +284,10 @@ mod tests {
             odd.step(&full, 0.0125, k as f64 * 0.0125);
         }
         for w in 0..SMA_COUNT {
-            assert!((odd.sensor_temps_c()[w] - plant.sensor_temps_c()[w]).abs() < 1e-9, "wire {w}");
+            assert!(
+                (odd.sensor_temps_c()[w] - plant.sensor_temps_c()[w]).abs() < 1e-9,
+                "wire {w}"
+            );
         }
     }
 }

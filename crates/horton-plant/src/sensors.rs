@@ -73,7 +73,7 @@ pub struct Measurement {
 /// `x` truncated down to a multiple of `step_c` (`step_c <= 0`: `x`
 /// itself). Never above `x`, and above `x - step_c`.
 pub fn floor_to_step(x: f64, step_c: f64) -> f64 {
-    if !(step_c > 0.0) || !x.is_finite() {
+    if step_c.is_nan() || step_c <= 0.0 || !x.is_finite() {
         return x;
     }
     let y = (x / step_c).floor() * step_c;
@@ -204,9 +204,15 @@ mod tests {
                 let x = k as f64 * 0.001_37 + 25.0;
                 let y = floor_to_step(x, step);
                 assert!(y <= x, "{x} -> {y} (step {step}): up");
-                assert!(y > x - step - 1e-12, "{x} -> {y} (step {step}): more than a step");
+                assert!(
+                    y > x - step - 1e-12,
+                    "{x} -> {y} (step {step}): more than a step"
+                );
                 let q = y / step;
-                assert!((q - q.round()).abs() < 1e-6, "{y} is not a multiple of {step}");
+                assert!(
+                    (q - q.round()).abs() < 1e-6,
+                    "{y} is not a multiple of {step}"
+                );
                 hit_exact += usize::from(y == x);
             }
             // Multiples of the step map to themselves.
@@ -246,7 +252,10 @@ mod tests {
                 let r = m.temperature_c[w];
                 let e = r - (bead[w] - 0.4);
                 assert!(e <= 0.3 + 1e-9 && e > -0.3 - 0.25 - 1e-9, "wire {w}: {e}");
-                assert!(((r / 0.25) - (r / 0.25).round()).abs() < 1e-9, "{r} not on the grid");
+                assert!(
+                    ((r / 0.25) - (r / 0.25).round()).abs() < 1e-9,
+                    "{r} not on the grid"
+                );
                 lo = lo.min(e);
                 hi = hi.max(e);
             }
@@ -269,7 +278,10 @@ mod tests {
         for _ in 0..1000 {
             let m = s.measure_with(&plant, &c);
             assert!((m.temperature_c[2] - ambient).abs() <= 0.3 + 1e-12);
-            assert!((m.temperature_c[3] - 80.0).abs() <= 0.3 + 1e-12, "its neighbour is attached");
+            assert!(
+                (m.temperature_c[3] - 80.0).abs() <= 0.3 + 1e-12,
+                "its neighbour is attached"
+            );
             sum += m.temperature_c[2];
         }
         assert!((sum / 1000.0 - ambient).abs() < 0.02);
@@ -283,7 +295,9 @@ mod tests {
             m.thermocouples[5].quant_c = quant_c;
             m.tip_angle_std_deg = angle;
             let mut s = Sensors::new(m);
-            (0..100).map(|_| s.measure(&plant).temperature_c[0]).collect::<Vec<_>>()
+            (0..100)
+                .map(|_| s.measure(&plant).temperature_c[0])
+                .collect::<Vec<_>>()
         };
         assert_eq!(run(0.0, 0.0), run(0.25, 1.0));
     }

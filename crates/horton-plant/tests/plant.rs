@@ -1,7 +1,7 @@
 //! The plant's physics against closed forms.
 
 use horton_msgs::{LIMB_COUNT, LIMB_NAMES, SMA_COUNT};
-use horton_plant::{Plant, PlantParams, Push, SensorNoise, Sensors};
+use horton_plant::{Plant, PlantParams, Push, SensorModel, Sensors};
 
 const TAU_S: f64 = 3.0;
 const AMBIENT_C: f64 = 25.0;
@@ -222,15 +222,14 @@ fn nan_duty_is_zero_and_duty_is_clamped() {
 #[test]
 fn noise_is_reproducible_and_has_the_stated_spread() {
     let p = default_plant();
-    let noise = SensorNoise {
-        temp_std_c: 0.25,
+    let noise = SensorModel {
         tip_angle_std_deg: 0.5,
-        seed: 7,
+        ..SensorModel::with_temp_noise(0.25, 7)
     };
     let mut a = Sensors::new(noise);
     let mut b = Sensors::new(noise);
-    let mut c = Sensors::new(SensorNoise { seed: 8, ..noise });
-    let mut quiet = Sensors::new(SensorNoise::default());
+    let mut c = Sensors::new(SensorModel { seed: 8, ..noise });
+    let mut quiet = Sensors::new(SensorModel::default());
     let (mut sum_t, mut sum_tt, mut sum_a, mut sum_aa) = (0.0, 0.0, 0.0, 0.0);
     let n = 4000;
     let mut differs = false;
@@ -243,6 +242,7 @@ fn noise_is_reproducible_and_has_the_stated_spread() {
         assert_eq!(q.tip_angle_deg, p.tip_angle_deg());
         for w in 0..SMA_COUNT {
             let e = ma.temperature_c[w] - p.temps_c()[w];
+            assert!(e.abs() <= 3.0 * 0.25, "truncated at 3 sigma: {e}");
             sum_t += e;
             sum_tt += e * e;
         }
@@ -256,7 +256,8 @@ fn noise_is_reproducible_and_has_the_stated_spread() {
     let (nt, na) = ((n * SMA_COUNT) as f64, (n * LIMB_COUNT) as f64);
     let std_t = (sum_tt / nt - (sum_t / nt).powi(2)).sqrt();
     let std_a = (sum_aa / na - (sum_a / na).powi(2)).sqrt();
-    println!("temperature noise std {std_t:.4} C (0.25), tip angle {std_a:.4} deg (0.5)");
-    assert!((std_t - 0.25).abs() < 0.01 && (sum_t / nt).abs() < 0.01);
+    // Truncated at 3 sigma, the spread is 0.25 sqrt(0.9733) = 0.2466 C.
+    println!("temperature noise std {std_t:.4} C (0.2466), tip angle {std_a:.4} deg (0.5)");
+    assert!((std_t - 0.2466).abs() < 0.005 && (sum_t / nt).abs() < 0.01);
     assert!((std_a - 0.5).abs() < 0.02 && (sum_a / na).abs() < 0.02);
 }

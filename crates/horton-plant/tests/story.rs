@@ -1,10 +1,15 @@
 //! The default plant against the paper's story (issue 3, item 10): what is
 //! reachable at T_max, and a lockstep closed loop (PIAW + the supervisor's
-//! bound, written out here from DESIGN.md section 4) over the 130 s run.
+//! bound, written out here from DESIGN.md section 4) over the 130 s run,
+//! on the ideal plant and on the default config's realistic `[sim]` profile
+//! (its wire models off by the mismatches, the thermocouples lagged, noisy
+//! and quantised).
+
+use std::path::Path;
 
 use horton_control::{AntiWindupSource, PiawGains, PoseController};
 use horton_msgs::{LIMB_COUNT, LIMB_NAMES, SMA_COUNT, SMA_NAMES};
-use horton_plant::{Plant, PlantParams, Push, WireThermal};
+use horton_plant::{Plant, PlantParams, Push, SensorModel, Sensors, Thermocouple, WireThermal};
 
 const T_MAX_C: f64 = 90.0;
 
@@ -36,9 +41,68 @@ fn reachable_bends_at_t_max() {
 }
 
 /// The supervisor's bound for one wire (DESIGN.md section 4), with the
-/// model rediscretized to the longest hold `h`.
+/// model rediscretized to the longest hold `h`, at the reading `t_c`.
+///
+/// This is today's nominal bound: it trusts the model and the reading. The
+/// robust bound of `[supervisor.uncertainty]` (issue 7, item 2; the safety
+/// work) goes here, and with it the realistic run's T_max assertion in
+/// `closed_loop_tells_the_papers_story_on_the_realistic_profile`.
 fn u_max(m: &WireThermal, gamma: f64, t_c: f64) -> f64 {
     horton_safety::u_max(&m.model(), T_MAX_C, gamma, t_c)
+}
+
+/// What the loop runs on: the true plant, the supervisor's models (at their
+/// fit step) and the thermocouples.
+struct Profile {
+    params: PlantParams,
+    models: [WireThermal; SMA_COUNT],
+    sensors: SensorModel,
+}
+
+/// The default simulated Horton, exactly its model, perfect sensors.
+fn ideal() -> Profile {
+    let params = PlantParams::horton_default();
+    let models = params.wires.map(|w| w.thermal);
+    Profile {
+        params,
+        models,
+        sensors: SensorModel::default(),
+    }
+}
+
+/// `config/horton.toml`: the supervisor's `[[sma]]` models, and the true
+/// plant and thermocouples of its `[sim]` profile, built as horton-sim's
+/// `plant_params` and `RobotSettings` do.
+fn realistic() -> Profile {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/horton.toml");
+    let c = horton_config::load(&path).expect("the default config loads");
+    let mut params = PlantParams::horton_default();
+    for (i, w) in params.wires.iter_mut().enumerate() {
+        let s = &c.sma[i];
+        w.thermal = WireThermal::from_parts(s.a1, s.a2, s.a3, s.dt_s);
+        w.a2_mismatch = c.sim.a2_mismatch.get(i);
+        w.tau_mismatch = c.sim.tau_mismatch.get(i);
+        w.ambient_offset_c = c.sim.ambient_offset_c.get(i);
+        w.sensor_lag_s = c.sim.temp_lag_s.get(i);
+    }
+    let models = params.wires.map(|w| w.thermal);
+    let sensors = SensorModel {
+        thermocouples: std::array::from_fn(|i| Thermocouple {
+            noise_std_c: c.sim.temp_noise_c.get(i),
+            quant_c: c.sim.temp_quant_c.get(i),
+        }),
+        tip_angle_std_deg: 0.0,
+        seed: c.sim.seed,
+    };
+    assert!(
+        c.sim.a2_mismatch.max_abs() > 0.0 && c.sim.temp_lag_s.max_abs() > 0.0,
+        "the default profile is realistic"
+    );
+    Profile {
+        params,
+        models,
+        sensors,
+    }
 }
 
 struct Outcome {
@@ -53,21 +117,18 @@ struct Outcome {
     l3_overshoot_deg: f64,
 }
 
-fn closed_loop(anti_windup: AntiWindupSource, k_a: f64) -> Outcome {
+fn closed_loop(profile: &Profile, anti_windup: AntiWindupSource, k_a: f64) -> Outcome {
     const DT_S: f64 = 0.01;
     const GAMMA: f64 = 0.2;
-    let mut params = PlantParams::horton_default();
+    let mut params = profile.params.clone();
     params.pushes = vec![Push {
         start_s: 40.0,
         end_s: 77.0,
         limb: 2,
         size_deg: -25.0,
     }];
-    let models: Vec<WireThermal> = params
-        .wires
-        .iter()
-        .map(|w| w.thermal.rediscretize(0.04))
-        .collect();
+    let models = profile.models.map(|m| m.rediscretize(0.04));
+    let mut sensors = Sensors::new(profile.sensors);
     let mut plant = Plant::new(params).unwrap();
     let g = PiawGains {
         k_p: 0.02,
@@ -88,7 +149,7 @@ fn closed_loop(anti_windup: AntiWindupSource, k_a: f64) -> Outcome {
     let n = (130.0 / DT_S) as usize;
     for k in 0..n {
         let t_s = k as f64 * DT_S;
-        let temps = plant.temps_c();
+        let temps = sensors.measure(&plant).temperature_c;
         let angles = plant.angles_deg().map(|a| a as f32);
         let request = ctl.step(&setpoint, &angles, [true; LIMB_COUNT]);
         let mut duty = [0.0f32; SMA_COUNT];
@@ -146,23 +207,26 @@ fn print(name: &str, o: &Outcome) {
     );
 }
 
-#[test]
-fn closed_loop_tells_the_papers_story() {
-    let paper = closed_loop(AntiWindupSource::OwnSaturation, 0.0);
-    let applied = closed_loop(AntiWindupSource::AppliedDuty, 20.0);
-    print("K_A = 0 (paper)", &paper);
-    print("K_A = 20, applied duty", &applied);
-    for o in [&paper, &applied] {
-        // The supervisor's model is the plant's: no wire passes T_max.
-        for (name, t) in SMA_NAMES.iter().zip(o.max_temp_c) {
-            assert!(t <= T_MAX_C + 1e-6, "{name} {t}");
-        }
-        // S1- is held at its bound for most of the run, L3+ during the push.
+/// The story's shape, whatever the plant: S1- held at its bound for most of
+/// the run, L3+ during the push; the limbs that can settle do; the
+/// applied-duty anti-windup recovers from the push faster than the paper's.
+fn assert_the_story(paper: &Outcome, applied: &Outcome) {
+    for o in [paper, applied] {
         assert!(o.limited_s[7] > 60.0, "S1- limited {} s", o.limited_s[7]);
         assert!(o.limited_s[4] > 20.0, "L3+ limited {} s", o.limited_s[4]);
         for j in [0, 1, 2, 4] {
-            assert!(o.err_settled[j] < 1.0, "{} settled", LIMB_NAMES[j]);
-            assert!(o.err_recovered[j] < 1.0, "{} recovered", LIMB_NAMES[j]);
+            assert!(
+                o.err_settled[j] < 1.0,
+                "{} settled: {}",
+                LIMB_NAMES[j],
+                o.err_settled[j]
+            );
+            assert!(
+                o.err_recovered[j] < 1.0,
+                "{} recovered: {}",
+                LIMB_NAMES[j],
+                o.err_recovered[j]
+            );
         }
         assert!(o.err_settled[3] > 1.0, "S1 cannot reach its setpoint");
     }
@@ -171,4 +235,49 @@ fn closed_loop_tells_the_papers_story() {
     assert!(applied.l3_recovery_s < 0.5 * paper.l3_recovery_s);
     assert!(applied.l3_overshoot_deg < paper.l3_overshoot_deg);
     assert!(applied.limited_s[4] < paper.limited_s[4]);
+}
+
+#[test]
+fn closed_loop_tells_the_papers_story() {
+    let p = ideal();
+    let paper = closed_loop(&p, AntiWindupSource::OwnSaturation, 0.0);
+    let applied = closed_loop(&p, AntiWindupSource::AppliedDuty, 20.0);
+    print("ideal plant, K_A = 0 (paper)", &paper);
+    print("ideal plant, K_A = 20, applied duty", &applied);
+    for o in [&paper, &applied] {
+        // The supervisor's model is the plant's: no wire passes T_max.
+        for (name, t) in SMA_NAMES.iter().zip(o.max_temp_c) {
+            assert!(t <= T_MAX_C + 1e-6, "{name} {t}");
+        }
+    }
+    assert_the_story(&paper, &applied);
+}
+
+#[test]
+fn closed_loop_tells_the_papers_story_on_the_realistic_profile() {
+    let p = realistic();
+    let paper = closed_loop(&p, AntiWindupSource::OwnSaturation, 0.0);
+    let applied = closed_loop(&p, AntiWindupSource::AppliedDuty, 20.0);
+    print("realistic profile, K_A = 0 (paper)", &paper);
+    print("realistic profile, K_A = 20, applied duty", &applied);
+    assert_the_story(&paper, &applied);
+    // T_max is not asserted here: today's nominal bound (see `u_max`)
+    // trusts the model, and the profile's plant is off it by design. What
+    // it lets through is printed; with the robust bound plugged into
+    // `u_max`, assert `max_temp_c <= T_MAX_C` here as in the ideal run.
+    for o in [&paper, &applied] {
+        let (w, t) = o
+            .max_temp_c
+            .iter()
+            .enumerate()
+            .fold(
+                (0, f64::MIN),
+                |(bw, bt), (w, &t)| if t > bt { (w, t) } else { (bw, bt) },
+            );
+        println!(
+            "nominal bound on the realistic plant: hottest {} at {t:.2} C ({:+.2} C from T_max)",
+            SMA_NAMES[w],
+            t - T_MAX_C
+        );
+    }
 }

@@ -141,7 +141,11 @@ pub fn describe_mismatch(params: &PlantParams) -> Vec<String> {
     [
         line("a2 mismatch of the true plant", &|i| w[i].a2_mismatch, ""),
         line("tau mismatch of the true plant", &|i| w[i].tau_mismatch, ""),
-        line("true ambient minus the model's", &|i| w[i].ambient_offset_c, " C"),
+        line(
+            "true ambient minus the model's",
+            &|i| w[i].ambient_offset_c,
+            " C",
+        ),
         line("thermocouple lag", &|i| w[i].sensor_lag_s, " s"),
     ]
     .into_iter()
@@ -266,15 +270,23 @@ mod tests {
         }
         assert!(c.sim.ambient_offset_c.max_abs() <= 3.0);
         assert!(c.sim.ambient_offset_c.values().contains(&3.0));
-        assert!((0..SMA_COUNT)
-            .any(|i| c.sim.a2_mismatch.get(i) == 0.1 && c.sim.tau_mismatch.get(i) == -0.1));
+        assert!(
+            (0..SMA_COUNT)
+                .any(|i| c.sim.a2_mismatch.get(i) == 0.1 && c.sim.tau_mismatch.get(i) == -0.1)
+        );
         assert_eq!(s.link.baud, Some(115_200), "serial timing on");
         assert_eq!(s.link.latency_max_ns, 0);
         assert_eq!(describe_mismatch(&p).len(), 4);
         let line = describe_sensors(&s.sensors);
-        assert!(line.contains("noise sd 0.1 C") && line.contains("steps of 0.25 C"), "{line}");
+        assert!(
+            line.contains("noise sd 0.1 C") && line.contains("steps of 0.25 C"),
+            "{line}"
+        );
         let line = describe_link(&s.link);
-        assert!(line.contains("115200 baud") && line.contains("sensor frame 4.167 ms"), "{line}");
+        assert!(
+            line.contains("115200 baud") && line.contains("sensor frame 4.167 ms"),
+            "{line}"
+        );
         assert!(line.contains("command 2.778 ms"), "{line}");
     }
 

@@ -32,9 +32,9 @@ use crate::faults::{
     CommandDelay, LineFaultCounts, LineFaults, STREAM_DELAY, STREAM_RX, STREAM_RX_LATENCY,
     STREAM_TX, STREAM_TX_LATENCY, SensorFaults,
 };
-use crate::serial::SerialLine;
 use crate::hold::HoldTimer;
 use crate::params::RobotSettings;
+use crate::serial::SerialLine;
 use crate::truth::TruthRow;
 
 /// A previous run's last truth row older than this is not resumed: after a
@@ -277,7 +277,9 @@ impl Robot {
             .iter()
             .find(|(_, f)| matches!(f, HostFrame::HelloRequest))
             .map_or(u64::MAX, |&(t, _)| t);
-        (self.next_sensor_ns + self.sensor_wire_ns).min(tx).min(hello)
+        (self.next_sensor_ns + self.sensor_wire_ns)
+            .min(tx)
+            .min(hello)
     }
 
     pub fn decoder_stats(&self) -> DecoderStats {

@@ -164,7 +164,10 @@ mod tests {
             let due = l.deliver_at(ready, 48);
             let extra = due - ready - 4_166_667;
             assert!(due >= prev, "reordered");
-            assert!(due <= (ready + 4_166_667 + max).max(prev), "beyond the maximum");
+            assert!(
+                due <= (ready + 4_166_667 + max).max(prev),
+                "beyond the maximum"
+            );
             // Delivery times never go back, and each is its own latency
             // unless it had to wait for the one before.
             lo = lo.min(extra);

@@ -470,7 +470,8 @@ fn with_serial_timing_a_command_takes_its_wire_time_and_the_hold_runs_from_its_a
     let sim = Sim::start(&dir);
     sim.wait_ready(1);
     assert!(
-        sim.log().contains("serial timing: 10 bits per byte at 115200 baud"),
+        sim.log()
+            .contains("serial timing: 10 bits per byte at 115200 baud"),
         "{}",
         sim.log()
     );
@@ -496,7 +497,10 @@ fn with_serial_timing_a_command_takes_its_wire_time_and_the_hold_runs_from_its_a
             (last_on - first_on) as f64 / 1e6 + 1.0
         );
         // Never sooner than the last byte can arrive; the pty only adds delay.
-        assert!(first_on >= before + wire_ns, "applied before its last byte arrived");
+        assert!(
+            first_on >= before + wire_ns,
+            "applied before its last byte arrived"
+        );
         // Held from the arrival: the boundary after the last on-row is at or
         // after arrival + hold, so at or after write + wire + hold.
         assert!(

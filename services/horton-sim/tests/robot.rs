@@ -527,10 +527,18 @@ fn with_serial_timing_a_sensor_frame_reaches_the_host_one_wire_time_after_its_st
     assert_eq!(SENSOR_FRAME_MAX_WIRE_BYTES, 48);
     let mut r = robot_with(timed(0));
     let got = timed_frames(&mut r, START + 200 * MS);
-    assert_eq!(got.len(), 20, "frames stamped at 0..190 ms, each 4.17 ms later at the host");
+    assert_eq!(
+        got.len(),
+        20,
+        "frames stamped at 0..190 ms, each 4.17 ms later at the host"
+    );
     for (k, (f, at)) in got.iter().enumerate() {
         assert_eq!(f.seq, k as u32);
-        assert_eq!(stamp_ns(f), START + k as u64 * 10 * MS, "stamped when measured");
+        assert_eq!(
+            stamp_ns(f),
+            START + k as u64 * 10 * MS,
+            "stamped when measured"
+        );
         assert_eq!(*at, stamp_ns(f) + wire_ns(48), "frame {k}");
     }
     // The shell's next wake-up is the next frame's arrival, not its stamp.
@@ -554,10 +562,24 @@ fn with_serial_timing_a_command_counts_from_the_arrival_of_its_last_byte() {
     r.advance_to(START + 60 * MS, &mut out);
     // The hold runs from the arrival: on from the boundary after it, off at
     // the last boundary before arrival + hold.
-    let on: Vec<u64> = out.rows.iter().filter(|r| r.duty[0] > 0.0).map(|r| r.mono_ns).collect();
+    let on: Vec<u64> = out
+        .rows
+        .iter()
+        .filter(|r| r.duty[0] > 0.0)
+        .map(|r| r.mono_ns)
+        .collect();
     assert_eq!(*on.first().unwrap(), START + 9 * MS, "arrival at 8.08 ms");
-    assert_eq!(*on.last().unwrap(), START + 27 * MS, "hold lapses at 28.08 ms");
-    assert!(out.rows.iter().filter(|r| r.mono_ns >= arrival + 20 * MS).all(|r| r.duty[0] == 0.0));
+    assert_eq!(
+        *on.last().unwrap(),
+        START + 27 * MS,
+        "hold lapses at 28.08 ms"
+    );
+    assert!(
+        out.rows
+            .iter()
+            .filter(|r| r.mono_ns >= arrival + 20 * MS)
+            .all(|r| r.duty[0] == 0.0)
+    );
 }
 
 #[test]
@@ -592,7 +614,11 @@ fn with_serial_timing_a_hello_request_is_answered_after_both_wire_times() {
     r.boot(&mut out);
     assert!(out.tx.is_empty(), "the boot hello is still on the wire");
     let boot_hello = START + wire_ns(1) + wire_ns(horton_protocol::HELLO_FRAME_MAX_WIRE_BYTES);
-    assert_eq!(r.next_wake_ns(), START + wire_ns(1), "the idle delimiter first");
+    assert_eq!(
+        r.next_wake_ns(),
+        START + wire_ns(1),
+        "the idle delimiter first"
+    );
     r.advance_to(boot_hello, &mut out);
     assert_eq!(frames(&out.tx).len(), 1);
     out.clear();
@@ -607,9 +633,17 @@ fn with_serial_timing_a_hello_request_is_answered_after_both_wire_times() {
     let hello_at = (START + 50 * MS + wire_ns(48)).max(arrived)
         + wire_ns(horton_protocol::HELLO_FRAME_MAX_WIRE_BYTES);
     r.advance_to(hello_at - 1, &mut out);
-    assert!(!frames(&out.tx).iter().any(|f| matches!(f, RobotFrame::Hello(_))));
+    assert!(
+        !frames(&out.tx)
+            .iter()
+            .any(|f| matches!(f, RobotFrame::Hello(_)))
+    );
     r.advance_to(hello_at, &mut out);
-    assert!(frames(&out.tx).iter().any(|f| matches!(f, RobotFrame::Hello(_))));
+    assert!(
+        frames(&out.tx)
+            .iter()
+            .any(|f| matches!(f, RobotFrame::Hello(_)))
+    );
 }
 
 #[test]
@@ -711,7 +745,11 @@ fn a_detached_thermocouple_reads_the_true_ambient_while_its_wire_heats() {
         if (1.05..1.5).contains(&t_s) {
             assert!((reading - ambient).abs() < 0.011, "detached: {reading}");
         } else {
-            assert!((reading - truth(f)).abs() < 0.011, "attached: {reading} vs {}", truth(f));
+            assert!(
+                (reading - truth(f)).abs() < 0.011,
+                "attached: {reading} vs {}",
+                truth(f)
+            );
         }
     }
     let last = got.last().unwrap();
@@ -738,7 +776,12 @@ fn an_offset_adds_to_the_reading_and_a_flicker_toggles_a_stuck_one() {
         assert_eq!(a[2], b[2] - 150, "offset -1.5 C at seq {}", f.seq);
         let s0 = *stuck.get_or_insert(a[3]);
         let k = f.seq - 5;
-        assert_eq!(a[3], if k % 2 == 1 { s0 + 75 } else { s0 }, "flicker at seq {}", f.seq);
+        assert_eq!(
+            a[3],
+            if k % 2 == 1 { s0 + 75 } else { s0 },
+            "flicker at seq {}",
+            f.seq
+        );
         assert_eq!(a[0], b[0]);
     }
     // The stuck wire kept heating underneath.
@@ -755,7 +798,11 @@ fn the_default_profile_reads_on_a_quarter_degree_grid_behind_the_lagged_bead() {
     let mut worst_below_truth: f64 = 0.0;
     for k in 0..100u64 {
         let stamp = START + k * 10 * MS;
-        r.receive(stamp.saturating_sub(7 * MS).max(START), &command([1.0; SMA_COUNT]), &mut out);
+        r.receive(
+            stamp.saturating_sub(7 * MS).max(START),
+            &command([1.0; SMA_COUNT]),
+            &mut out,
+        );
         r.advance_to(stamp, &mut out);
         // The frame stamped now reads the bead as it is now.
         let bead = r.plant().sensor_temps_c();
@@ -768,13 +815,19 @@ fn the_default_profile_reads_on_a_quarter_degree_grid_behind_the_lagged_bead() {
             }
         });
         out.tx.clear();
-        let f = frames.iter().find(|f| stamp_ns(f) == stamp).expect("this stamp's frame");
+        let f = frames
+            .iter()
+            .find(|f| stamp_ns(f) == stamp)
+            .expect("this stamp's frame");
         for w in 0..SMA_COUNT {
             let reading = f.temperature_centi_c[w];
             assert_eq!(reading % 25, 0, "wire {w}: {reading} off the 0.25 C grid");
             let e = reading as f64 / 100.0 - bead[w];
             // 3 sigma of 0.1 C above at most; 3 sigma plus a step below.
-            assert!(e <= 0.3 + 1e-9 && e >= -0.55 - 1e-9, "wire {w} at {k}: {e}");
+            assert!(
+                (-0.55 - 1e-9..=0.3 + 1e-9).contains(&e),
+                "wire {w} at {k}: {e}"
+            );
             worst_below_truth = worst_below_truth.max(wire[w] - reading as f64 / 100.0);
         }
     }

@@ -113,7 +113,11 @@ impl SensorFaults {
                 SensorFaultEffect::OutOfRange => self.out_of_range_c,
                 SensorFaultEffect::Frozen { flicker_c } => {
                     let (stuck, n) = frozen.get_or_insert((*reading, 0));
-                    let v = if *n % 2 == 1 { *stuck + flicker_c } else { *stuck };
+                    let v = if *n % 2 == 1 {
+                        *stuck + flicker_c
+                    } else {
+                        *stuck
+                    };
                     *n += 1;
                     v
                 }
@@ -170,13 +174,21 @@ mod tests {
         // A second activation freezes afresh.
         let t = at(&mut s, 1.2, 55.0);
         assert_eq!(t[3], 55.0);
-        assert_eq!(s.conditions(1.5), [ThermocoupleCondition::default(); SMA_COUNT]);
+        assert_eq!(
+            s.conditions(1.5),
+            [ThermocoupleCondition::default(); SMA_COUNT]
+        );
     }
 
     #[test]
     fn a_flickering_frozen_reading_toggles_every_sample() {
         let mut s = SensorFaults::new(
-            vec![fault(4, 3.0, 9.0, SensorFaultEffect::Frozen { flicker_c: 0.5 })],
+            vec![fault(
+                4,
+                3.0,
+                9.0,
+                SensorFaultEffect::Frozen { flicker_c: 0.5 },
+            )],
             -100.0,
         );
         let got: Vec<f64> = (0..8)
@@ -196,13 +208,23 @@ mod tests {
             ],
             -100.0,
         );
-        assert_eq!(s.conditions(0.5), [ThermocoupleCondition::default(); SMA_COUNT]);
+        assert_eq!(
+            s.conditions(0.5),
+            [ThermocoupleCondition::default(); SMA_COUNT]
+        );
         let c = s.conditions(1.0);
         assert!(c[0].detached && !c[5].detached);
         assert_eq!((c[0].offset_c, c[5].offset_c), (0.0, -1.5));
         assert_eq!(s.conditions(1.7)[5].offset_c, -1.0, "offsets add");
-        assert_eq!(s.conditions(2.0), [ThermocoupleCondition::default(); SMA_COUNT]);
+        assert_eq!(
+            s.conditions(2.0),
+            [ThermocoupleCondition::default(); SMA_COUNT]
+        );
         let mut s = s;
-        assert_eq!(at(&mut s, 1.2, 42.0), [42.0; SMA_COUNT], "apply leaves them alone");
+        assert_eq!(
+            at(&mut s, 1.2, 42.0),
+            [42.0; SMA_COUNT],
+            "apply leaves them alone"
+        );
     }
 }
