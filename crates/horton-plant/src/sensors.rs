@@ -187,8 +187,8 @@ mod tests {
         let mut worst: f64 = 0.0;
         for _ in 0..50_000 {
             let m = s.measure(&plant);
-            for w in 0..SMA_COUNT {
-                let e = (m.temperature_c[w] - truth[w]).abs();
+            for (w, t) in truth.iter().enumerate() {
+                let e = (m.temperature_c[w] - t).abs();
                 assert!(e <= 0.3 + 1e-12, "wire {w}: {e}");
                 worst = worst.max(e);
             }
@@ -237,8 +237,10 @@ mod tests {
             noise_std_c: 0.1,
             quant_c: 0.25,
         };
-        let mut model = SensorModel::default();
-        model.thermocouples = [tc; SMA_COUNT];
+        let model = SensorModel {
+            thermocouples: [tc; SMA_COUNT],
+            ..SensorModel::default()
+        };
         let mut s = Sensors::new(model);
         let offsets = [ThermocoupleCondition {
             detached: false,
@@ -248,9 +250,9 @@ mod tests {
         let (mut lo, mut hi) = (f64::MAX, f64::MIN);
         for _ in 0..20_000 {
             let m = s.measure_with(&plant, &offsets);
-            for w in 0..SMA_COUNT {
+            for (w, b) in bead.iter().enumerate() {
                 let r = m.temperature_c[w];
-                let e = r - (bead[w] - 0.4);
+                let e = r - (b - 0.4);
                 assert!(e <= 0.3 + 1e-9 && e > -0.3 - 0.25 - 1e-9, "wire {w}: {e}");
                 assert!(
                     ((r / 0.25) - (r / 0.25).round()).abs() < 1e-9,
