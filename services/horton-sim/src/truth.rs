@@ -4,9 +4,16 @@
 //! Format (fixed; system tests and tools read it):
 //! `mono_ns,time_s,temp_c_0..temp_c_9,duty_0..duty_9,angle_deg_0..angle_deg_4`,
 //! the header once at the top. `mono_ns` is the CLOCK_MONOTONIC instant the
-//! row describes; `time_s` the same instant on the run's timeline; `duty_i`
-//! is what the plant holds from that instant on (after any command or hold
-//! expiry at it); `angle_deg_j` is the true bending angle theta.
+//! row describes; `time_s` the same instant on the run's timeline;
+//! `temp_c_i` is the TRUE wire temperature (the plant's, not what its
+//! thermocouple reads: no lag, noise, quantisation or sensor fault);
+//! `duty_i` is what the plant holds from that instant on (after any command
+//! or hold expiry at it); `angle_deg_j` is the true bending angle theta.
+//!
+//! Rounding: temperatures are printed to 4 decimals, rounded to nearest, so
+//! a value read back is within [`TEMP_ROUNDING_C`] (0.00005 C) of the
+//! simulated one; a test judging `T <= T_max` on this file may allow that
+//! much and no more. Duties are printed exactly (they are counts of 1/10000).
 //!
 //! A simulator killed mid-write can leave a torn last row. A restarted one
 //! appends after a newline ([`append_start`]), so the torn row stays one line,
@@ -23,6 +30,10 @@ use horton_msgs::{LIMB_COUNT, SMA_COUNT};
 pub const FILE_NAME: &str = "sim_truth.csv";
 /// Fields per row.
 pub const COLUMNS: usize = 2 + 2 * SMA_COUNT + LIMB_COUNT;
+
+/// The most a temperature read back from the file can differ from the
+/// simulated one: half the last printed decimal.
+pub const TEMP_ROUNDING_C: f64 = 0.5e-4;
 
 // Decimals the writer prints. The reader requires exactly ANGLE_DECIMALS in
 // the last field: a row torn inside its last number would otherwise parse,
@@ -206,7 +217,7 @@ mod tests {
             assert_eq!(r.mono_ns, want.mono_ns);
             assert!((r.time_s - want.time_s).abs() < 1e-6);
             for i in 0..SMA_COUNT {
-                assert!((r.temps_c[i] - want.temps_c[i]).abs() < 1e-4);
+                assert!((r.temps_c[i] - want.temps_c[i]).abs() <= TEMP_ROUNDING_C + 1e-12);
                 // Duties are counts of 1/10000: printed exactly.
                 assert_eq!(r.duty[i], want.duty[i]);
             }
@@ -214,6 +225,27 @@ mod tests {
                 assert!((r.angles_deg[j] - want.angles_deg[j]).abs() < 1e-4);
             }
         }
+    }
+
+    #[test]
+    fn the_stated_temperature_rounding_holds_and_is_within_the_charters_limit() {
+        assert!(TEMP_ROUNDING_C <= 0.005);
+        assert_eq!(TEMP_ROUNDING_C, 0.5 * 10f64.powi(-(TEMP_DECIMALS as i32)));
+        let mut worst: f64 = 0.0;
+        for k in 0..20_000u64 {
+            let t = 20.0 + k as f64 * 0.003_717_3;
+            let r = TruthRow {
+                temps_c: [t; SMA_COUNT],
+                ..row(0)
+            };
+            let mut text = String::new();
+            format_row(&r, &mut text);
+            let back = parse_row(text.trim_end()).unwrap();
+            let e = (back.temps_c[0] - t).abs();
+            assert!(e <= TEMP_ROUNDING_C + 1e-12, "{t}: {e}");
+            worst = worst.max(e);
+        }
+        assert!(worst > 0.9 * TEMP_ROUNDING_C, "{worst}");
     }
 
     #[test]
