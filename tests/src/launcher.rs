@@ -11,16 +11,6 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-/// `text` with `from` replaced once; panics naming `from` when it is not there
-/// (a config edit that silently did nothing would make the test prove nothing).
-pub fn replace_once(text: &str, from: &str, to: &str) -> String {
-    assert!(
-        text.contains(from),
-        "the config has no `{from}` to replace with `{to}`"
-    );
-    text.replacen(from, to, 1)
-}
-
 /// Runs `horton ARGS...` to completion.
 pub fn horton_output(args: &[&str]) -> Output {
     Command::new(bin_dir().join("horton"))
