@@ -37,3 +37,8 @@ disarm:
 
 estop:
     cargo run --release -q -p horton -- estop
+
+# The default scenario against the real firmware under simavr (pass e.g. --duration 30).
+hil *ARGS:
+    make -C firmware
+    cargo run --release -p horton -- up --config config/simavr.toml {{ARGS}}

@@ -161,11 +161,16 @@ int main(void) {
     uart_write(&idle, 1);
     send_hello();
 
-    uint32_t next_ms = tick_millis();
+    uint32_t next_ms = tick_millis(), petted_ms = next_ms;
     for (;;) {
-        wdt_reset();
         serve_rx();
         uint32_t now = tick_millis();
+        /* Once per ms, not per pass: the watchdog sees a loop that stopped
+         * all the same (and simavr runs ~15x slower with a wdr per pass). */
+        if (now != petted_ms) {
+            wdt_reset();
+            petted_ms = now;
+        }
         if ((int32_t)(now - next_ms) >= 0) {
             if ((int32_t)(now - next_ms) >= PERIOD_MS) { /* fell behind: skip, no burst */
                 horton_stats.frames_skipped++;

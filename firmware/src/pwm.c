@@ -27,6 +27,11 @@ static const pwm_out_t OUT[10] = {
 };
 
 void pwm_init(void) {
+    /* INT4/INT5 share PE4/PE5 with OC3B/OC3C. They stay masked (EIMSK = 0);
+     * edge sense instead of the reset's low level only because simavr
+     * polls a low-level INTn pin at every cycle (~10x slower), set before
+     * the pins become outputs. */
+    EICRB = (1 << ISC41) | (1 << ISC40) | (1 << ISC51) | (1 << ISC50);
     for (uint8_t i = 0; i < 10; i++) {
         *OUT[i].port &= (uint8_t)~(1u << OUT[i].pin);
         *OUT[i].ddr |= (uint8_t)(1u << OUT[i].pin);
@@ -35,19 +40,19 @@ void pwm_init(void) {
     PORTB &= (uint8_t)~(1 << PB7);
     DDRB |= (1 << PB7);
     /* Mode 14: fast PWM, TOP = ICRn; clock/1. Compare units disconnected. */
-    TCCR1A = (1 << WGM11); ICR1 = PWM_TOP; TCCR1B = (1 << WGM13) | (1 << WGM12) | (1 << CS10);
-    TCCR3A = (1 << WGM31); ICR3 = PWM_TOP; TCCR3B = (1 << WGM33) | (1 << WGM32) | (1 << CS30);
-    TCCR4A = (1 << WGM41); ICR4 = PWM_TOP; TCCR4B = (1 << WGM43) | (1 << WGM42) | (1 << CS40);
-    TCCR5A = (1 << WGM51); ICR5 = PWM_TOP; TCCR5B = (1 << WGM53) | (1 << WGM52) | (1 << CS50);
+    TCCR1A = (1 << WGM11); ICR1 = PWM_PERIOD - 1; TCCR1B = (1 << WGM13) | (1 << WGM12) | (1 << CS10);
+    TCCR3A = (1 << WGM31); ICR3 = PWM_PERIOD - 1; TCCR3B = (1 << WGM33) | (1 << WGM32) | (1 << CS30);
+    TCCR4A = (1 << WGM41); ICR4 = PWM_PERIOD - 1; TCCR4B = (1 << WGM43) | (1 << WGM42) | (1 << CS40);
+    TCCR5A = (1 << WGM51); ICR5 = PWM_PERIOD - 1; TCCR5B = (1 << WGM53) | (1 << WGM52) | (1 << CS50);
 }
 
 void pwm_set(const uint16_t d[10]) {
     uint8_t any = 0;
     for (uint8_t i = 0; i < 10; i++) {
         uint16_t counts = d[i] > 10000u ? 10000u : d[i];
-        uint16_t ocr = (uint16_t)((uint32_t)counts * PWM_TOP / 10000u);
-        *OUT[i].ocr = ocr;
-        if (ocr == 0) {
+        uint16_t high = (uint16_t)((uint32_t)counts * PWM_PERIOD / 10000u);
+        *OUT[i].ocr = high ? high - 1 : 0;
+        if (high == 0) {
             *OUT[i].tccra &= (uint8_t)~(1u << OUT[i].com_bit);
             *OUT[i].port &= (uint8_t)~(1u << OUT[i].pin);
         } else {

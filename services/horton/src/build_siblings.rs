@@ -6,8 +6,9 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 /// Every service binary the launcher may start.
-pub const SERVICE_BINARIES: [&str; 6] = [
+pub const SERVICE_BINARIES: [&str; 7] = [
     "horton-sim",
+    "horton-hil",
     "horton-driver",
     "horton-supervisor",
     "horton-logger",

@@ -116,11 +116,23 @@ pub fn load_verified(path: &Path) -> Result<Config, i32> {
     Ok(config)
 }
 
+/// The simulated robot `horton up` starts (as the service "sim") for
+/// `robot.port`: "sim" is horton-sim, "simavr" the real firmware under
+/// simavr (horton-hil); a device path starts none.
+fn simulated_robot(port: &str) -> Option<&'static str> {
+    match port {
+        "sim" => Some("horton-sim"),
+        "simavr" => Some("horton-hil"),
+        _ => None,
+    }
+}
+
 fn specs(config: &Config, args: &UpArgs, log_dir: &Path) -> Result<Vec<ServiceSpec>, String> {
     let bin = bin_dir();
     let p = &config.services;
     let log = log_dir.display().to_string();
-    let start_sim = config.robot.is_sim() && args.port.is_none();
+    let robot = simulated_robot(&config.robot.port).filter(|_| args.port.is_none());
+    let start_sim = robot.is_some();
     let port = match (&args.port, start_sim) {
         (Some(port), _) => port.clone(),
         (None, true) => log_dir.join("robot.pty").display().to_string(),
@@ -132,10 +144,10 @@ fn specs(config: &Config, args: &UpArgs, log_dir: &Path) -> Result<Vec<ServiceSp
         args: vec!["--log-dir".into(), log.clone()],
         policy: p.logger.clone(),
     }];
-    if start_sim {
+    if let Some(robot_program) = robot {
         specs.push(ServiceSpec {
             name: "sim",
-            program: bin.join("horton-sim"),
+            program: bin.join(robot_program),
             args: vec!["--log-dir".into(), log.clone()],
             policy: p.sim.clone(),
         });

@@ -1,0 +1,25 @@
+//! Builds the C shim over libsimavr (csrc/shim.c) when Debian's
+//! libsimavr-dev is installed; without it the binary only says what to
+//! install (so that the rest of the workspace builds on any machine).
+
+fn main() {
+    println!("cargo::rustc-check-cfg=cfg(simavr)");
+    println!("cargo::rerun-if-changed=csrc/shim.c");
+    let include = std::path::Path::new("/usr/include/simavr");
+    if !include.join("sim_avr.h").exists() {
+        println!(
+            "cargo::warning=libsimavr-dev is not installed: horton-hil is built without simavr \
+             (apt-get install simavr libsimavr-dev libelf-dev)"
+        );
+        return;
+    }
+    cc::Build::new()
+        .file("csrc/shim.c")
+        .include(include)
+        .warnings(true)
+        .flag_if_supported("-Wno-unused-parameter")
+        .compile("horton_hil_shim");
+    println!("cargo::rustc-link-lib=simavr");
+    println!("cargo::rustc-link-lib=elf");
+    println!("cargo::rustc-cfg=simavr");
+}
