@@ -306,6 +306,14 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
         STREAM_RX,
     );
     install_signals();
+    // The MCU is paced to the wall clock in 0.5 ms slices: ask for a little
+    // more of the CPU than the builds beside it (as root; else it says so).
+    // SAFETY: setpriority on this process.
+    if unsafe { libc::setpriority(libc::PRIO_PROCESS, 0, -5) } != 0 {
+        println!(
+            "horton-hil: cannot raise its priority (nice -5); it may fall behind on a busy machine"
+        );
+    }
 
     let mut mcu = Mcu::new(&elf_path, F_CPU_HZ).map_err(|e| (1, e))?;
     let pty = Pty::open(&log_dir.join(PTY_LINK))
@@ -515,16 +523,19 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
                 }
             );
         }
-        if s.hold_expiries > stats.hold_expiries
-            && let (Some(z), Some(a)) = (pc.zeroed_at_cycle, last_cmd_arrival)
-            && z > a
+        // Outputs that went to zero with no command arriving in the 5 ms
+        // before (a command is applied within ~2 ms under simavr, whose SPI
+        // is slow): the firmware's hold (or its backstop) did it.
+        if let (Some(z), Some(a)) = (pc.zeroed_at_cycle.take(), last_cmd_arrival)
+            && z > a + ns_to_cycles(5_000_000)
         {
             println!(
-                "horton-hil: hold expiry: every output zero {:.3} ms (MCU clock) after the last valid \
-                 command fully arrived",
-                cycles_to_ns(z - a) as f64 * 1e-6
+                "horton-hil: outputs zeroed by the firmware {:.3} ms (MCU clock) after the last valid \
+                 command fully arrived (hold expiries {}, backstop trips {})",
+                cycles_to_ns(z - a) as f64 * 1e-6,
+                s.hold_expiries,
+                s.backstop_trips
             );
-            pc.zeroed_at_cycle = None;
         }
         stats = s;
         match link.update(now, host_decoder.stats().frames_ok) {
