@@ -50,6 +50,7 @@ typedef struct {
     avr_irq_t *spi_in;
     avr_irq_t *adc_in[5];
     avr_irq_t *uart_in;
+    avr_uart_t *uart;
     /* outputs */
     duty_event_t ev[DUTY_RING];
     uint32_t ev_head, ev_tail, ev_lost;
@@ -249,14 +250,39 @@ hil_t *hil_new(const char *elf_path, uint32_t freq_hz, char *err, size_t err_len
     return h;
 }
 
+/* simavr 1.6 clocks UART0 at ~53 kbaud for the firmware's 115200 (U2X,
+ * UBRR0 = 16: it ignores U2X and counts the byte long), so a sensor frame
+ * took 9 ms instead of 4.2. This sets the byte time a real USART has, 10
+ * bits of 8 (U2X) or 16 clocks times UBRR0 + 1, after simavr recomputed it
+ * from the registers; returns it (0 before the firmware set a baud). */
+static avr_cycle_count_t fix_uart_timing(hil_t *h) {
+    avr_t *avr = h->avr;
+    if (!h->uart) {
+        for (avr_io_t *io = avr->io_port; io; io = io->next)
+            if (io->kind && strcmp(io->kind, "uart") == 0 &&
+                io->irq_ioctl_get == AVR_IOCTL_UART_GETIRQ('0'))
+                h->uart = (avr_uart_t *)io;
+        if (!h->uart) return 0;
+    }
+    uint16_t ubrr = (uint16_t)((avr->data[0xC4] | (avr->data[0xC5] << 8)) & 0x0FFF);
+    uint8_t u2x = avr->data[0xC0] & 0x02;
+    if (!(avr->data[0xC1] & 0x18)) return 0; /* neither RX nor TX enabled yet */
+    avr_cycle_count_t c = (avr_cycle_count_t)10 * (u2x ? 8 : 16) * (ubrr + 1u);
+    h->uart->cycles_per_byte = c;
+    return c;
+}
+
 /* Runs until the cycle counter reaches `cycle`; returns simavr's state
  * (cpu_Done or cpu_Crashed end the run). */
 int hil_run_until(hil_t *h, uint64_t cycle) {
     int state = h->avr->state;
     while (h->avr->cycle < cycle) {
+        /* Cheap, and catches a reset's or the firmware's baud change soon. */
+        if ((h->avr->cycle & 0x3FF) < 8) fix_uart_timing(h);
         state = avr_run(h->avr);
         if (state == cpu_Done || state == cpu_Crashed) break;
     }
+    fix_uart_timing(h);
     return state;
 }
 
