@@ -34,6 +34,14 @@ fn make(args: &[&str]) -> String {
 
 /// A config for the firmware: the default one with the robot on simavr.
 fn firmware_config(name: &str) -> (String, std::path::PathBuf, std::path::PathBuf) {
+    firmware_config_with(name, "")
+}
+
+/// The same with `extra` appended to the config's text.
+fn firmware_config_with(
+    name: &str,
+    extra: &str,
+) -> (String, std::path::PathBuf, std::path::PathBuf) {
     make(&[]);
     bin_dir();
     let ns = namespace(name);
@@ -43,7 +51,7 @@ fn firmware_config(name: &str) -> (String, std::path::PathBuf, std::path::PathBu
             t.contains("port = \"sim\""),
             "the default config's robot port"
         );
-        t.replacen("port = \"sim\"", "port = \"simavr\"", 1)
+        t.replacen("port = \"sim\"", "port = \"simavr\"", 1) + extra
     });
     (ns, dir, config)
 }
@@ -197,4 +205,63 @@ fn driver_sigkill_the_firmwares_hold_zeroes_every_output() {
     );
     let output = up.wait(Duration::from_secs(60));
     println!("{}", describe(&output));
+}
+
+/// The number after `key ` in the firmware's last counters line.
+fn counter(log: &str, key: &str) -> u64 {
+    let line = log
+        .lines()
+        .rev()
+        .find(|l| l.contains("firmware: boots"))
+        .unwrap_or_else(|| panic!("no firmware counters in:\n{log}"));
+    line.split(&format!("{key} "))
+        .nth(1)
+        .and_then(|s| s.split([',', ';', ' ']).next())
+        .and_then(|s| s.parse().ok())
+        .unwrap_or_else(|| panic!("no '{key}' in: {line}"))
+}
+
+#[test]
+fn garbage_and_bit_flips_on_the_uart_are_counted_and_the_stack_carries_on() {
+    let _serial = serial();
+    let faults = "\n[sim.faults]\nbit_flip_rate = 0.0005\ngarbage_rate = 0.05\n";
+    let (ns, dir, config) = firmware_config_with("fw_garbage", faults);
+    let up = Up::start(&ns, &dir, &config, &["--duration", "12"]);
+    let log_dir = up.log_dir();
+    let output = up.wait(Duration::from_secs(60));
+    let text = describe(&output);
+    assert!(output.status.success(), "horton up failed: {text}");
+    let hil = std::fs::read_to_string(log_dir.join("sim.log")).unwrap_or_default();
+    assert!(
+        hil.contains("injecting line faults"),
+        "no faults injected:\n{hil}"
+    );
+    assert!(
+        !hil.contains("the firmware rebooted"),
+        "the firmware reset:\n{hil}"
+    );
+    let dropped = counter(&hil, "bad crc")
+        + counter(&hil, "malformed")
+        + counter(&hil, "oversize")
+        + counter(&hil, "bad version");
+    let ok = counter(&hil, "rx ok");
+    let commands = counter(&hil, "commands");
+    println!(
+        "firmware under line faults: {ok} frames ok, {dropped} dropped, {commands} commands applied"
+    );
+    assert!(
+        dropped > 0,
+        "no corrupt frame reached the firmware's counters:\n{hil}"
+    );
+    // The stack carries on: ~100 commands a second got through.
+    assert!(commands > 800, "only {commands} commands applied in 12 s");
+    let rows = truth::read(&log_dir.join(truth::FILE_NAME)).expect("ground truth");
+    let max = max_temps(&rows);
+    for (i, m) in max.iter().enumerate() {
+        assert!(*m <= T_MAX_C + CSV_ROUNDING_C, "wire {i} reached {m:.4} C");
+    }
+    assert!(
+        rows.iter().any(|r| r.time_s > 6.0 && !all_zero(r)),
+        "the robot was not driven in the second half"
+    );
 }
