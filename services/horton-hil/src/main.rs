@@ -9,6 +9,7 @@
 
 #[cfg(simavr)]
 mod elf;
+#[cfg_attr(not(simavr), allow(dead_code))]
 mod feed;
 #[cfg(simavr)]
 mod mcu;
