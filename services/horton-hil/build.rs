@@ -5,8 +5,10 @@
 fn main() {
     println!("cargo::rustc-check-cfg=cfg(simavr)");
     println!("cargo::rerun-if-changed=csrc/shim.c");
+    println!("cargo::rerun-if-env-changed=HORTON_HIL_WITHOUT_SIMAVR");
     let include = std::path::Path::new("/usr/include/simavr");
-    if !include.join("sim_avr.h").exists() {
+    let without = std::env::var_os("HORTON_HIL_WITHOUT_SIMAVR").is_some();
+    if without || !include.join("sim_avr.h").exists() {
         println!(
             "cargo::warning=libsimavr-dev is not installed: horton-hil is built without simavr \
              (apt-get install simavr libsimavr-dev libelf-dev)"

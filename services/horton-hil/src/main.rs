@@ -24,6 +24,7 @@ use std::process::ExitCode;
 use clap::Parser;
 
 #[derive(Parser, Debug)]
+#[cfg_attr(not(simavr), allow(dead_code))]
 #[command(
     name = "horton-hil",
     about = "Firmware in the loop: firmware/horton.elf on a simulated ATmega2560, its UART at \
