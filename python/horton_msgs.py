@@ -88,7 +88,28 @@ class SafeCommand(ctypes.Structure):
         return "horton.SafeCommand.v1"
 
 
-ALL_TYPES = [SensorSample, Setpoint, PoseCommand, SafeCommand]
+class SupervisorState(ctypes.Structure):
+    """Internal topic <ns>/supervisor_state: the supervisor's view per wire."""
+
+    _fields_ = [
+        ("seq", ctypes.c_uint64),
+        ("stamp_ns", ctypes.c_uint64),
+        ("sensor_seq", ctypes.c_uint64),
+        ("residual_c", ctypes.c_float * SMA_COUNT),
+        ("envelope_lo_c", ctypes.c_float * SMA_COUNT),
+        ("envelope_hi_c", ctypes.c_float * SMA_COUNT),
+        ("bound_temp_c", ctypes.c_float * SMA_COUNT),
+        ("u_max", ctypes.c_float * SMA_COUNT),
+        ("suspect", ctypes.c_uint32),
+        ("distrusted", ctypes.c_uint32),
+    ]
+
+    @staticmethod
+    def type_name() -> str:
+        return "horton.SupervisorState.v1"
+
+
+ALL_TYPES = [SensorSample, Setpoint, PoseCommand, SafeCommand, SupervisorState]
 
 
 def describe():

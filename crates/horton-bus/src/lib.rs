@@ -86,6 +86,7 @@ impl Bus {
             safe_cmd: self.topic()?,
             driver_stats: self.topic()?,
             arm_state: self.topic()?,
+            supervisor_state: self.topic()?,
         };
         all.sensor.check_settings()?;
         all.setpoint.check_settings()?;
@@ -93,6 +94,7 @@ impl Bus {
         all.safe_cmd.check_settings()?;
         all.driver_stats.check_settings()?;
         all.arm_state.check_settings()?;
+        all.supervisor_state.check_settings()?;
         Ok(all)
     }
 }
@@ -105,4 +107,5 @@ pub struct AllTopics {
     pub safe_cmd: TopicHandle<horton_msgs::SafeCommand>,
     pub driver_stats: TopicHandle<horton_msgs::DriverStats>,
     pub arm_state: TopicHandle<horton_msgs::ArmState>,
+    pub supervisor_state: TopicHandle<horton_msgs::SupervisorState>,
 }

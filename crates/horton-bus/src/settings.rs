@@ -18,7 +18,11 @@ pub struct TopicSettings {
 /// briefly during a swap.
 pub const fn settings_for(topic: Topic) -> TopicSettings {
     let max_publishers = match topic {
-        Topic::SafeCmd | Topic::Sensor | Topic::DriverStats | Topic::ArmState => 1,
+        Topic::SafeCmd
+        | Topic::Sensor
+        | Topic::DriverStats
+        | Topic::ArmState
+        | Topic::SupervisorState => 1,
         Topic::PoseCmd | Topic::Setpoint => 4,
     };
     TopicSettings {

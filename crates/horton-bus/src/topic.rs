@@ -2,7 +2,9 @@
 //! name that wakes its subscribers.
 
 use crate::{BusError, Service, TopicSettings, settings_for};
-use horton_msgs::{ArmState, DriverStats, PoseCommand, SafeCommand, SensorSample, Setpoint, Topic};
+use horton_msgs::{
+    ArmState, DriverStats, PoseCommand, SafeCommand, SensorSample, Setpoint, SupervisorState, Topic,
+};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
@@ -33,6 +35,9 @@ impl TopicSample for DriverStats {
 }
 impl TopicSample for ArmState {
     const TOPIC: Topic = Topic::ArmState;
+}
+impl TopicSample for SupervisorState {
+    const TOPIC: Topic = Topic::SupervisorState;
 }
 
 /// An open topic: keeps both services alive while held.

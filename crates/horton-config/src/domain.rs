@@ -2,7 +2,8 @@
 
 use crate::Config;
 use horton_msgs::SMA_COUNT;
-use horton_safety::{SupervisorLimits, ThermalModel};
+use horton_protocol::{command_frame_wire_s, sensor_frame_wire_s};
+use horton_safety::{SupervisorLimits, ThermalModel, Uncertainty};
 
 impl Config {
     /// The supervisor's wire models, at their fit step, in wire order.
@@ -18,8 +19,11 @@ impl Config {
         })
     }
 
+    /// The supervisor's limits: `[supervisor]`, its uncertainty table, and
+    /// both frames' time on the wire at `robot.baud`.
     pub fn supervisor_limits(&self) -> SupervisorLimits {
         let s = &self.supervisor;
+        let u = &s.uncertainty;
         SupervisorLimits {
             t_max_c: s.t_max_c,
             gamma: s.gamma,
@@ -30,12 +34,32 @@ impl Config {
             temp_max_c: s.temp_max_c,
             frozen_window_s: s.frozen_window_s,
             frozen_threshold_c: s.frozen_threshold_c,
+            uncertainty: Uncertainty {
+                a2_rel: u.a2_rel,
+                tau_rel: u.tau_rel,
+                ambient_c: u.ambient_c,
+                reading_c: u.reading_c,
+                sensor_lag_s: u.sensor_lag_s,
+                link_latency_s: u.link_latency_s,
+            },
+            sensor_wire_s: sensor_frame_wire_s(self.robot.baud),
+            command_wire_s: command_frame_wire_s(self.robot.baud),
         }
     }
 
     /// `horton verify`'s report for this config.
     pub fn verify(&self) -> horton_safety::VerifyReport {
         horton_safety::verify(&self.thermal_models(), &self.supervisor_limits())
+    }
+
+    /// What the declared uncertainty costs per wire, in closed loop on the
+    /// nominal plant (None when the config fails verification).
+    pub fn conservatism(&self) -> Option<Vec<horton_safety::WireConservatism>> {
+        horton_safety::conservatism(
+            &self.thermal_models(),
+            &self.supervisor_limits(),
+            self.robot.period_s(),
+        )
     }
 }
 

@@ -117,6 +117,38 @@ pub struct SupervisorConfig {
     /// Start armed (the simulator) or disarmed (real hardware).
     #[serde(default)]
     pub start_armed: bool,
+    /// What the guarantee covers beyond the model: see [`UncertaintyConfig`].
+    #[serde(default)]
+    pub uncertainty: UncertaintyConfig,
+}
+
+/// `[supervisor.uncertainty]`: the box of true plants, sensors and link
+/// delays the bound must keep at or below `T_max` (all default 0: the model
+/// is exact). The true wire heats at `b (1 + d_b)`, cools with time constant
+/// `tau (1 + d_tau)` towards `T_a + d_a`, with `|d_b| <= a2_rel`,
+/// `|d_tau| <= tau_rel`, `|d_a| <= ambient_c`.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct UncertaintyConfig {
+    /// Relative error of the heating rate (a2 at a fixed tau), in [0, 1).
+    #[serde(default)]
+    pub a2_rel: f64,
+    /// Relative error of the time constant, in [0, 1).
+    #[serde(default)]
+    pub tau_rel: f64,
+    /// Error of the ambient temperature, C.
+    #[serde(default)]
+    pub ambient_c: f64,
+    /// Bound on |reading - sensor|: 3 sigma of noise + one quantisation step
+    /// + any constant offset, C.
+    #[serde(default)]
+    pub reading_c: f64,
+    /// Longest first-order lag of the thermocouple behind its wire, s.
+    #[serde(default)]
+    pub sensor_lag_s: f64,
+    /// Longest delivery delay of a frame beyond its wire time, each direction, s.
+    #[serde(default)]
+    pub link_latency_s: f64,
 }
 
 fn default_pose_cmd_wait_s() -> f64 {

@@ -91,6 +91,20 @@ pub fn check(c: &Config, file: &Path) -> Result<(), ConfigError> {
     if c.robot.baud == 0 {
         return Err(key_error(file, "robot.baud", "must be > 0"));
     }
+    let frame_s = horton_protocol::sensor_frame_wire_s(c.robot.baud);
+    if c.robot.period_s() < frame_s {
+        return Err(key_error(
+            file,
+            "robot.period_ms",
+            format!(
+                "{} ms is shorter than a sensor frame's time on the wire at robot.baud = {} ({:.3} ms for {} bytes): the robot cannot send that often",
+                c.robot.period_ms,
+                c.robot.baud,
+                frame_s * 1e3,
+                horton_protocol::SENSOR_FRAME_MAX_WIRE_BYTES
+            ),
+        ));
+    }
 
     let s = &c.supervisor;
     positive(file, "supervisor.hold_s", s.hold_s)?;
@@ -99,6 +113,26 @@ pub fn check(c: &Config, file: &Path) -> Result<(), ConfigError> {
     non_negative(file, "supervisor.margin_c", s.margin_c)?;
     positive(file, "supervisor.frozen_window_s", s.frozen_window_s)?;
     positive(file, "supervisor.frozen_threshold_c", s.frozen_threshold_c)?;
+    let u = &s.uncertainty;
+    for (key, x) in [
+        ("a2_rel", u.a2_rel),
+        ("tau_rel", u.tau_rel),
+        ("ambient_c", u.ambient_c),
+        ("reading_c", u.reading_c),
+        ("sensor_lag_s", u.sensor_lag_s),
+        ("link_latency_s", u.link_latency_s),
+    ] {
+        non_negative(file, &format!("supervisor.uncertainty.{key}"), x)?;
+    }
+    for (key, x) in [("a2_rel", u.a2_rel), ("tau_rel", u.tau_rel)] {
+        if x >= 1.0 {
+            return Err(key_error(
+                file,
+                format!("supervisor.uncertainty.{key}"),
+                format!("a relative error must be < 1, got {x}"),
+            ));
+        }
+    }
     if s.temp_min_c >= s.temp_max_c {
         return Err(key_error(
             file,

@@ -6,7 +6,9 @@
 
 use crate::record::{Record, RecordedSafeCommand, Sample, Session};
 use bincode::{Decode, Encode};
-use horton_msgs::{DriverStats, LIMB_COUNT, PoseCommand, SMA_COUNT, SensorSample, Setpoint};
+use horton_msgs::{
+    DriverStats, LIMB_COUNT, PoseCommand, SMA_COUNT, SensorSample, Setpoint, SupervisorState,
+};
 
 /// Fixed-width little-endian integers, so that every field has a fixed offset.
 /// The limit keeps a crafted length field from asking for a huge allocation.
@@ -26,6 +28,7 @@ pub(crate) const ID_SETPOINT: u8 = 2;
 pub(crate) const ID_POSE_CMD: u8 = 3;
 pub(crate) const ID_SAFE_CMD: u8 = 4;
 pub(crate) const ID_DRIVER_STATS: u8 = 5;
+pub(crate) const ID_SUPERVISOR_STATE: u8 = 6;
 
 /// Bytes before the body: topic id (u8) and time (u64).
 pub(crate) const PREFIX_LEN: usize = 9;
@@ -85,6 +88,53 @@ struct DriverStatsRec {
     dropped_bytes_total: u64,
     keepalive_total: u64,
     link_up: u32,
+}
+
+#[derive(Encode, Decode)]
+struct SupervisorStateRec {
+    seq: u64,
+    stamp_ns: u64,
+    sensor_seq: u64,
+    residual_c: [f32; SMA_COUNT],
+    envelope_lo_c: [f32; SMA_COUNT],
+    envelope_hi_c: [f32; SMA_COUNT],
+    bound_temp_c: [f32; SMA_COUNT],
+    u_max: [f32; SMA_COUNT],
+    suspect: u32,
+    distrusted: u32,
+}
+
+impl From<&SupervisorState> for SupervisorStateRec {
+    fn from(s: &SupervisorState) -> Self {
+        Self {
+            seq: s.seq,
+            stamp_ns: s.stamp_ns,
+            sensor_seq: s.sensor_seq,
+            residual_c: s.residual_c,
+            envelope_lo_c: s.envelope_lo_c,
+            envelope_hi_c: s.envelope_hi_c,
+            bound_temp_c: s.bound_temp_c,
+            u_max: s.u_max,
+            suspect: s.suspect,
+            distrusted: s.distrusted,
+        }
+    }
+}
+impl From<SupervisorStateRec> for SupervisorState {
+    fn from(r: SupervisorStateRec) -> Self {
+        Self {
+            seq: r.seq,
+            stamp_ns: r.stamp_ns,
+            sensor_seq: r.sensor_seq,
+            residual_c: r.residual_c,
+            envelope_lo_c: r.envelope_lo_c,
+            envelope_hi_c: r.envelope_hi_c,
+            bound_temp_c: r.bound_temp_c,
+            u_max: r.u_max,
+            suspect: r.suspect,
+            distrusted: r.distrusted,
+        }
+    }
 }
 
 #[derive(Encode, Decode)]
@@ -249,6 +299,7 @@ pub(crate) fn encode_payload(record: &Record, out: &mut Vec<u8>) -> Result<(), S
                 Sample::PoseCmd(_) => ID_POSE_CMD,
                 Sample::SafeCmd(_) => ID_SAFE_CMD,
                 Sample::DriverStats(_) => ID_DRIVER_STATS,
+                Sample::SupervisorState(_) => ID_SUPERVISOR_STATE,
             },
             *recv_ns,
         ),
@@ -276,6 +327,9 @@ pub(crate) fn encode_payload(record: &Record, out: &mut Vec<u8>) -> Result<(), S
             Sample::SafeCmd(s) => bincode::encode_into_std_write(SafeCmdRec::from(s), out, CONFIG),
             Sample::DriverStats(s) => {
                 bincode::encode_into_std_write(DriverStatsRec::from(s), out, CONFIG)
+            }
+            Sample::SupervisorState(s) => {
+                bincode::encode_into_std_write(SupervisorStateRec::from(s), out, CONFIG)
             }
         },
     };
@@ -312,6 +366,9 @@ pub(crate) fn decode_payload(payload: &[u8]) -> Result<Record, String> {
         ID_SAFE_CMD => sample(Sample::SafeCmd(decode_body::<SafeCmdRec>(body)?.into())),
         ID_DRIVER_STATS => sample(Sample::DriverStats(
             decode_body::<DriverStatsRec>(body)?.into(),
+        )),
+        ID_SUPERVISOR_STATE => sample(Sample::SupervisorState(
+            decode_body::<SupervisorStateRec>(body)?.into(),
         )),
         other => return Err(format!("unknown topic id {other}")),
     })

@@ -6,7 +6,7 @@
 //! Header and rows come from one field walk, so they cannot disagree.
 
 use crate::record::Sample;
-use horton_msgs::{DriverStats, PoseCommand, SensorSample, Setpoint, Topic};
+use horton_msgs::{DriverStats, PoseCommand, SensorSample, Setpoint, SupervisorState, Topic};
 use std::io::{self, Write};
 
 /// The file a topic is exported to, e.g. `sensor.csv`.
@@ -74,12 +74,24 @@ fn walk(sample: &Sample, f: &mut impl Fields) {
             f.int("keepalive_total", s.keepalive_total);
             f.int("link_up", s.link_up.into());
         }
+        Sample::SupervisorState(s) => {
+            f.int("seq", s.seq);
+            f.int("stamp_ns", s.stamp_ns);
+            f.int("sensor_seq", s.sensor_seq);
+            f.floats("residual_c", &s.residual_c);
+            f.floats("envelope_lo_c", &s.envelope_lo_c);
+            f.floats("envelope_hi_c", &s.envelope_hi_c);
+            f.floats("bound_temp_c", &s.bound_temp_c);
+            f.floats("u_max", &s.u_max);
+            f.int("suspect", s.suspect.into());
+            f.int("distrusted", s.distrusted.into());
+        }
     }
 }
 
-/// Some sample of `topic`, only for its shape.
-fn shape(topic: Topic) -> Sample {
-    match topic {
+/// Some sample of `topic`, only for its shape; None for an unrecorded topic.
+fn shape(topic: Topic) -> Option<Sample> {
+    Some(match topic {
         Topic::Sensor => Sample::Sensor(SensorSample::invalid()),
         Topic::Setpoint => Sample::Setpoint(Setpoint::default()),
         Topic::PoseCmd => Sample::PoseCmd(PoseCommand::zero()),
@@ -94,8 +106,10 @@ fn shape(topic: Topic) -> Sample {
             faults: 0,
         }),
         Topic::DriverStats => Sample::DriverStats(DriverStats::default()),
-        Topic::ArmState => unreachable!("arm_state is not a recorded topic"),
-    }
+        Topic::SupervisorState => Sample::SupervisorState(SupervisorState::empty()),
+        // Not recorded: the shape of an empty row (recv_ns only).
+        Topic::ArmState => return None,
+    })
 }
 
 struct Names(Vec<String>);
@@ -111,7 +125,9 @@ impl Fields for Names {
 /// The column names of `topic`'s CSV, `recv_ns` first.
 pub fn csv_columns(topic: Topic) -> Vec<String> {
     let mut names = Names(vec!["recv_ns".to_string()]);
-    walk(&shape(topic), &mut names);
+    if let Some(sample) = shape(topic) {
+        walk(&sample, &mut names);
+    }
     names.0
 }
 
@@ -164,7 +180,7 @@ mod tests {
     fn rows_have_as_many_fields_as_the_header() {
         for topic in TOPICS {
             let mut row = Vec::new();
-            write_csv_row(&mut row, 1, &shape(topic)).unwrap();
+            write_csv_row(&mut row, 1, &shape(topic).unwrap()).unwrap();
             let row = String::from_utf8(row).unwrap();
             assert_eq!(
                 row.trim_end().split(',').count(),

@@ -52,7 +52,8 @@ pub fn export_csv_with<W: Write>(
         } = &entry
         {
             let topic = sample.topic();
-            write_csv_row(&mut outs[crate::topic_index(topic)], *recv_ns, sample)?;
+            let index = crate::topic_index(topic).expect("a log sample's topic is recorded");
+            write_csv_row(&mut outs[index], *recv_ns, sample)?;
             *rows.get_mut(topic) += 1;
         }
         summarizer.observe(&entry);

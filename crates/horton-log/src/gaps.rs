@@ -195,6 +195,6 @@ mod tests {
         }
         assert_eq!(g.stats(Topic::Sensor).lost, 0);
         assert_eq!(g.stats(Topic::SafeCmd).lost, 4);
-        assert_eq!(g.lost().0, [0, 0, 0, 4, 0]);
+        assert_eq!(g.lost().0, [0, 0, 0, 4, 0, 0]);
     }
 }

@@ -31,7 +31,7 @@
 //!
 //! | offset | size | type  | content |
 //! |-------:|-----:|-------|---------|
-//! | 0      | 1    | `u8`  | topic id: 0 session, 1 sensor, 2 setpoint, 3 pose_cmd, 4 safe_cmd, 5 driver_stats |
+//! | 0      | 1    | `u8`  | topic id: 0 session, 1 sensor, 2 setpoint, 3 pose_cmd, 4 safe_cmd, 5 driver_stats, 6 supervisor_state |
 //! | 1      | 8    | `u64` | time, CLOCK_MONOTONIC ns: the receive time of a sample, the start of a session |
 //! | 9      |      |       | body, bincode 2 with fixed-width little-endian integers: each field in order, `f32` as IEEE 754, fixed arrays without a length, a string as a `u64` byte count and UTF-8 |
 //!
@@ -45,6 +45,7 @@
 //! | pose_cmd (73) | 9 `seq` u64, 17 `stamp_ns` u64, 25 `sensor_seq` u64, 33 `duty` [f32; 10] |
 //! | safe_cmd (161) | 9 `seq` u64, 17 `stamp_ns` u64, 25 `sensor_seq` u64, 33 `duty` [f32; 10], 73 `u_max` [f32; 10], 113 `requested` [f32; 10], 153 `limited` u32, 157 `faults` u32 |
 //! | driver_stats (125) | 9 `seq`, 17 `stamp_ns`, 25 `window_cycles`, 33 `latency_p50_ns`, 41 `latency_p99_ns`, 49 `latency_p999_ns`, 57 `latency_max_ns`, 65 `cycles_total`, 73 `missed_total`, 81 `frames_ok_total`, 89 `bad_crc_total`, 97 `malformed_total`, 105 `dropped_bytes_total`, 113 `keepalive_total` (all u64), 121 `link_up` u32 |
+//! | supervisor_state (241) | 9 `seq` u64, 17 `stamp_ns` u64, 25 `sensor_seq` u64, 33 `residual_c` [f32; 10], 73 `envelope_lo_c` [f32; 10], 113 `envelope_hi_c` [f32; 10], 153 `bound_temp_c` [f32; 10], 193 `u_max` [f32; 10], 233 `suspect` u32, 237 `distrusted` u32 |
 //! | session (variable) | 9 `start_unix_ns` u64, 17 `pid` u32, 21 `namespace` string, then `writer` string, then `config_toml` string |
 //!
 //! ## Damage and appending
@@ -56,6 +57,9 @@
 //! record checks out. A writer that appends first truncates the file to the
 //! end of its last whole record ([`plan_append`]), then writes its session
 //! record ([`LogWriter::resume`]).
+//!
+//! Topic id 6 (supervisor_state) is an addition: files without it read as
+//! before, and older readers report its records as damage they skip.
 //!
 //! Any change to these layouts bumps [`FORMAT_VERSION`]; readers refuse other
 //! versions and writers never append to them.
@@ -77,7 +81,9 @@ pub use export::{ExportSummary, export_csv, export_csv_with};
 pub use frame::{Damage, FRAME_HEADER_LEN, RECORD_MAGIC};
 pub use gaps::{GapCounter, SeqEvent, SeqStats, SeqTracker};
 pub use reader::{Entry, LogReader};
-pub use record::{PerTopic, Record, RecordedSafeCommand, Sample, Session, TOPICS, topic_index};
+pub use record::{
+    PerTopic, RECORDED_TOPICS, Record, RecordedSafeCommand, Sample, Session, TOPICS, topic_index,
+};
 pub use summary::{AppendPlan, DamagedSpan, SessionMark, Summary, plan_append, summarize};
 pub use writer::LogWriter;
 

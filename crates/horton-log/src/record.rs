@@ -1,40 +1,57 @@
-//! What a log holds: samples of the five topics with their receive times, and
+//! What a log holds: samples of the six recorded topics with their receive times, and
 //! session markers written each time a logger (re)opens the file.
 
-use horton_msgs::{DriverStats, PoseCommand, SafeCommand, SensorSample, Setpoint, Topic};
+use horton_msgs::{
+    DriverStats, PoseCommand, SafeCommand, SensorSample, Setpoint, SupervisorState, Topic,
+};
 
-/// The five recorded topics, in the order used by [`PerTopic`] and the docs.
-pub const TOPICS: [Topic; 5] = [
+/// How many topics are recorded.
+pub const RECORDED_TOPICS: usize = 6;
+
+/// The recorded topics, in the order used by [`PerTopic`] and the docs.
+pub const TOPICS: [Topic; RECORDED_TOPICS] = [
     Topic::Sensor,
     Topic::Setpoint,
     Topic::PoseCmd,
     Topic::SafeCmd,
     Topic::DriverStats,
+    Topic::SupervisorState,
 ];
 
-/// The position of `topic` in [`TOPICS`].
-pub const fn topic_index(topic: Topic) -> usize {
+/// The position of `topic` in [`TOPICS`]; None for a topic that is not
+/// recorded (arm_state: disarm and e-stop show in safe_cmd's fault bits).
+pub const fn topic_index(topic: Topic) -> Option<usize> {
     match topic {
-        Topic::Sensor => 0,
-        Topic::Setpoint => 1,
-        Topic::PoseCmd => 2,
-        Topic::SafeCmd => 3,
-        Topic::DriverStats => 4,
-        // Not recorded: disarm and e-stop show in safe_cmd's fault bits.
-        Topic::ArmState => panic!("arm_state is not a recorded topic"),
+        Topic::Sensor => Some(0),
+        Topic::Setpoint => Some(1),
+        Topic::PoseCmd => Some(2),
+        Topic::SafeCmd => Some(3),
+        Topic::DriverStats => Some(4),
+        Topic::SupervisorState => Some(5),
+        Topic::ArmState => None,
     }
 }
 
 /// One value per recorded topic.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub struct PerTopic<T>(pub [T; 5]);
+pub struct PerTopic<T>(pub [T; RECORDED_TOPICS]);
 
 impl<T> PerTopic<T> {
+    /// The value of a recorded topic ([`TOPICS`]); None for another.
+    pub fn try_get(&self, topic: Topic) -> Option<&T> {
+        topic_index(topic).map(|i| &self.0[i])
+    }
+    /// The value of `topic`, which must be one of [`TOPICS`] (the samples
+    /// of a log only ever are); see [`PerTopic::try_get`].
     pub fn get(&self, topic: Topic) -> &T {
-        &self.0[topic_index(topic)]
+        self.try_get(topic)
+            .unwrap_or_else(|| panic!("{topic:?} is not a recorded topic"))
     }
     pub fn get_mut(&mut self, topic: Topic) -> &mut T {
-        &mut self.0[topic_index(topic)]
+        match topic_index(topic) {
+            Some(i) => &mut self.0[i],
+            None => panic!("{topic:?} is not a recorded topic"),
+        }
     }
     /// Each topic with its value, in [`TOPICS`] order.
     pub fn iter(&self) -> impl Iterator<Item = (Topic, &T)> {
@@ -81,6 +98,7 @@ pub enum Sample {
     PoseCmd(PoseCommand),
     SafeCmd(RecordedSafeCommand),
     DriverStats(DriverStats),
+    SupervisorState(SupervisorState),
 }
 
 impl Sample {
@@ -91,6 +109,7 @@ impl Sample {
             Sample::PoseCmd(_) => Topic::PoseCmd,
             Sample::SafeCmd(_) => Topic::SafeCmd,
             Sample::DriverStats(_) => Topic::DriverStats,
+            Sample::SupervisorState(_) => Topic::SupervisorState,
         }
     }
 
@@ -102,6 +121,7 @@ impl Sample {
             Sample::PoseCmd(s) => s.seq,
             Sample::SafeCmd(s) => s.seq,
             Sample::DriverStats(s) => s.seq,
+            Sample::SupervisorState(s) => s.seq,
         }
     }
 }
@@ -129,6 +149,27 @@ impl From<SafeCommand> for Sample {
 impl From<DriverStats> for Sample {
     fn from(s: DriverStats) -> Self {
         Sample::DriverStats(s)
+    }
+}
+impl From<SupervisorState> for Sample {
+    fn from(s: SupervisorState) -> Self {
+        Sample::SupervisorState(s)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_topic_has_an_index_or_none_and_none_panics() {
+        for (i, t) in TOPICS.iter().enumerate() {
+            assert_eq!(topic_index(*t), Some(i));
+        }
+        assert_eq!(topic_index(Topic::ArmState), None);
+        let p = PerTopic([1u8, 2, 3, 4, 5, 6]);
+        assert_eq!(p.try_get(Topic::ArmState), None);
+        assert_eq!(p.try_get(Topic::SupervisorState), Some(&6));
     }
 }
 

@@ -25,7 +25,7 @@ fn a_cut_anywhere_in_the_last_record_keeps_every_earlier_record() {
     // The last record is a safe_cmd (the largest sample), so every part of a
     // frame is cut through: magic, length, checksum, payload.
     let samples = mixed(3);
-    let last = samples.len() - 2; // index of the last safe_cmd
+    let last = samples.len() - 3; // index of the last safe_cmd
     let samples = &samples[..=last];
     let (bytes, offsets) = build_log(samples);
     let last_start = *offsets.last().unwrap() as usize;
@@ -216,7 +216,7 @@ fn garbage_between_records_is_skipped_as_one_span() {
             damage: Damage::BadMagic
         }]
     );
-    assert_eq!(got.len(), 1 + 10 + 1);
+    assert_eq!(got.len(), 1 + 12 + 1);
 }
 
 #[test]
@@ -350,7 +350,7 @@ fn a_record_with_a_good_checksum_but_an_unknown_topic_is_reported_and_skipped() 
         "{:?}",
         bad[0]
     );
-    assert_eq!(got.len(), 1 + 5 + 1);
+    assert_eq!(got.len(), 1 + 6 + 1);
     // It is a whole record: an appender keeps it.
     assert_eq!(
         summarize(&spliced[..]).unwrap().end_of_last_record,

@@ -16,13 +16,14 @@ fn out_dir(name: &str) -> PathBuf {
     dir
 }
 
-fn counts() -> [(Topic, u64); 5] {
+fn counts() -> [(Topic, u64); 6] {
     [
         (Topic::Sensor, 7),
         (Topic::Setpoint, 3),
         (Topic::PoseCmd, 5),
         (Topic::SafeCmd, 4),
         (Topic::DriverStats, 0),
+        (Topic::SupervisorState, 2),
     ]
 }
 
@@ -30,13 +31,14 @@ fn log_with_counts() -> Vec<u8> {
     let mut samples: Vec<Sample> = Vec::new();
     for (topic, n) in counts() {
         for seq in 0..n {
-            let [a, b, c, d, e] = one_of_each(seq);
+            let [a, b, c, d, e, f] = one_of_each(seq);
             samples.push(match topic {
                 Topic::Sensor => a,
                 Topic::Setpoint => b,
                 Topic::PoseCmd => c,
                 Topic::SafeCmd => d,
                 Topic::DriverStats => e,
+                Topic::SupervisorState => f,
                 Topic::ArmState => unreachable!("not a recorded topic"),
             });
         }

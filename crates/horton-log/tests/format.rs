@@ -22,7 +22,7 @@ fn every_record_type_round_trips_bit_exactly() {
     let samples = one_of_each(3);
     let (bytes, offsets) = build_log(&samples);
     let entries = records(&bytes);
-    assert_eq!(entries.len(), 6, "{entries:?}");
+    assert_eq!(entries.len(), 7, "{entries:?}");
 
     let Entry::Record {
         offset,
@@ -175,6 +175,23 @@ fn the_documented_byte_offsets_hold() {
         ]
     );
     assert_eq!(u32_at(&p, 121), s.link_up);
+
+    let s = supervisor_state(8);
+    let p = payload_of(s.into(), 1);
+    assert_eq!((p.len(), p[0]), (241, 6));
+    assert_eq!(
+        (u64_at(&p, 9), u64_at(&p, 17), u64_at(&p, 25)),
+        (s.seq, s.stamp_ns, s.sensor_seq)
+    );
+    assert_eq!(f32s_at(&p, 33, 10), bits(&s.residual_c));
+    assert_eq!(f32s_at(&p, 73, 10), bits(&s.envelope_lo_c));
+    assert_eq!(f32s_at(&p, 113, 10), bits(&s.envelope_hi_c));
+    assert_eq!(f32s_at(&p, 153, 10), bits(&s.bound_temp_c));
+    assert_eq!(f32s_at(&p, 193, 10), bits(&s.u_max));
+    assert_eq!(
+        (u32_at(&p, 233), u32_at(&p, 237)),
+        (s.suspect, s.distrusted)
+    );
 
     // The session: strings are a u64 length and UTF-8.
     let frame = &preamble[PREAMBLE_LEN..];

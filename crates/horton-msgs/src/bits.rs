@@ -26,8 +26,8 @@ pub const fn limited_bit(wire: usize) -> u32 {
 // all zeros.
 
 /// Bit `wire`: this wire was zeroed because its temperature is not trustworthy
-/// (the reason is in `FAULT_TEMP_NAN`, `FAULT_TEMP_OUT_OF_RANGE` or
-/// `FAULT_TEMP_FROZEN`).
+/// (the reason is in `FAULT_TEMP_NAN`, `FAULT_TEMP_OUT_OF_RANGE`,
+/// `FAULT_TEMP_FROZEN` or `FAULT_TEMP_IMPLAUSIBLE`).
 pub const fn fault_wire_bit(wire: usize) -> u32 {
     1 << wire
 }
@@ -52,6 +52,12 @@ pub const FAULT_TEMP_OUT_OF_RANGE: u32 = 1 << 23;
 /// A temperature reading stayed frozen while the model said it should move.
 pub const FAULT_TEMP_FROZEN: u32 = 1 << 24;
 
+/// A temperature reading stayed outside the envelope of what the wire's
+/// model allows (within the declared uncertainty) under the duties issued:
+/// a detached, stuck or offset thermocouple. Latched until the reading
+/// agrees again for a while (crates/horton-safety/src/envelope.rs).
+pub const FAULT_TEMP_IMPLAUSIBLE: u32 = 1 << 25;
+
 /// Bits that mean every wire was zeroed.
 pub const FAULT_ALL_ZEROED: u32 =
     FAULT_NO_POSE_CMD | FAULT_SENSOR_STALE | FAULT_DISARMED | FAULT_ESTOP;
@@ -74,6 +80,7 @@ pub fn fault_names(faults: u32) -> Vec<String> {
         (FAULT_TEMP_NAN, "temp_nan"),
         (FAULT_TEMP_OUT_OF_RANGE, "temp_out_of_range"),
         (FAULT_TEMP_FROZEN, "temp_frozen"),
+        (FAULT_TEMP_IMPLAUSIBLE, "temp_implausible"),
     ] {
         if faults & bit != 0 {
             names.push(name.to_string());
@@ -100,7 +107,8 @@ mod tests {
             | FAULT_REQUEST_OUT_OF_RANGE
             | FAULT_TEMP_NAN
             | FAULT_TEMP_OUT_OF_RANGE
-            | FAULT_TEMP_FROZEN;
+            | FAULT_TEMP_FROZEN
+            | FAULT_TEMP_IMPLAUSIBLE;
         assert_eq!(kinds & (FAULT_WIRE_MASK | FAULT_ALL_ZEROED), 0);
         assert_eq!(
             fault_names(fault_wire_bit(4) | FAULT_TEMP_FROZEN),

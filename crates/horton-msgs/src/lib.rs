@@ -175,6 +175,64 @@ pub struct ArmState {
     pub estop: u32,
 }
 
+/// The supervisor's view of each wire, published once per gated sample on
+/// `<ns>/supervisor_state` (internal to the stack): the sensor-trust
+/// monitor's envelope of the true temperature, the residual of the reading
+/// against it, the temperature the bound was computed at and the bound in
+/// force. See crates/horton-safety/src/envelope.rs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(
+    feature = "iceoryx2",
+    derive(ZeroCopySend),
+    type_name("horton.SupervisorState.v1")
+)]
+#[repr(C)]
+pub struct SupervisorState {
+    pub seq: u64,
+    /// When the supervisor gated the sample (CLOCK_MONOTONIC).
+    pub stamp_ns: u64,
+    /// The `SensorSample::seq` gated; the `SafeCommand` of the same
+    /// `sensor_seq` carries the duties.
+    pub sensor_seq: u64,
+    /// Reading minus the envelope's midpoint before this reading; NaN when
+    /// there was no usable reading. Large values name a wire whose model
+    /// needs calibrating (or a failing thermocouple).
+    pub residual_c: [f32; SMA_COUNT],
+    /// The envelope of the true temperature at the measurement: every plant
+    /// inside the declared uncertainty, under the duties issued, agrees with
+    /// the readings only between these.
+    pub envelope_lo_c: [f32; SMA_COUNT],
+    pub envelope_hi_c: [f32; SMA_COUNT],
+    /// The highest temperature the wire may have when this command arrives:
+    /// the temperature `u_max` was computed at.
+    pub bound_temp_c: [f32; SMA_COUNT],
+    /// The bound in force (as in `SafeCommand::u_max`).
+    pub u_max: [f32; SMA_COUNT],
+    /// Bit i: wire i's reading disagrees with its envelope right now.
+    pub suspect: u32,
+    /// Bit i: wire i is distrusted (zeroed, `FAULT_TEMP_IMPLAUSIBLE`) until
+    /// its reading agrees again for a while.
+    pub distrusted: u32,
+}
+
+impl SupervisorState {
+    /// All NaN, nothing suspect: the shape of a sample.
+    pub const fn empty() -> Self {
+        Self {
+            seq: 0,
+            stamp_ns: 0,
+            sensor_seq: 0,
+            residual_c: [f32::NAN; SMA_COUNT],
+            envelope_lo_c: [f32::NAN; SMA_COUNT],
+            envelope_hi_c: [f32::NAN; SMA_COUNT],
+            bound_temp_c: [f32::NAN; SMA_COUNT],
+            u_max: [f32::NAN; SMA_COUNT],
+            suspect: 0,
+            distrusted: 0,
+        }
+    }
+}
+
 /// The type names of the four samples, as iceoryx2 sees them. Kept beside the
 /// attributes above; a test checks that they agree.
 pub mod type_names {
@@ -184,6 +242,7 @@ pub mod type_names {
     pub const SAFE_COMMAND: &str = "horton.SafeCommand.v1";
     pub const DRIVER_STATS: &str = "horton.DriverStats.v1";
     pub const ARM_STATE: &str = "horton.ArmState.v1";
+    pub const SUPERVISOR_STATE: &str = "horton.SupervisorState.v1";
 }
 
 const _: () = {
@@ -192,6 +251,7 @@ const _: () = {
     assert!(size_of::<Setpoint>() == 40 && align_of::<Setpoint>() == 8);
     assert!(size_of::<PoseCommand>() == 64 && align_of::<PoseCommand>() == 8);
     assert!(size_of::<SafeCommand>() == 152 && align_of::<SafeCommand>() == 8);
+    assert!(size_of::<SupervisorState>() == 232 && align_of::<SupervisorState>() == 8);
 };
 
 impl SensorSample {
@@ -246,7 +306,7 @@ pub mod layout {
     /// One type's layout: its type name, its size, and each field with its offset.
     pub type TypeLayout = (&'static str, usize, Vec<(&'static str, usize)>);
 
-    /// The layout of each of the four samples.
+    /// The layout of each of the four samples and `SupervisorState`.
     pub fn describe() -> Vec<TypeLayout> {
         vec![
             (
@@ -297,6 +357,22 @@ pub mod layout {
                     ("faults", offset_of!(SafeCommand, faults)),
                 ],
             ),
+            (
+                type_names::SUPERVISOR_STATE,
+                size_of::<SupervisorState>(),
+                vec![
+                    ("seq", offset_of!(SupervisorState, seq)),
+                    ("stamp_ns", offset_of!(SupervisorState, stamp_ns)),
+                    ("sensor_seq", offset_of!(SupervisorState, sensor_seq)),
+                    ("residual_c", offset_of!(SupervisorState, residual_c)),
+                    ("envelope_lo_c", offset_of!(SupervisorState, envelope_lo_c)),
+                    ("envelope_hi_c", offset_of!(SupervisorState, envelope_hi_c)),
+                    ("bound_temp_c", offset_of!(SupervisorState, bound_temp_c)),
+                    ("u_max", offset_of!(SupervisorState, u_max)),
+                    ("suspect", offset_of!(SupervisorState, suspect)),
+                    ("distrusted", offset_of!(SupervisorState, distrusted)),
+                ],
+            ),
         ]
     }
 }
@@ -333,6 +409,7 @@ mod tests {
             assert_eq!(SafeCommand::type_name(), type_names::SAFE_COMMAND);
             assert_eq!(DriverStats::type_name(), type_names::DRIVER_STATS);
             assert_eq!(ArmState::type_name(), type_names::ARM_STATE);
+            assert_eq!(SupervisorState::type_name(), type_names::SUPERVISOR_STATE);
         }
     }
 }

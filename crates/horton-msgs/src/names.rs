@@ -15,6 +15,8 @@ pub enum Topic {
     DriverStats,
     /// Internal: the launcher's arm / e-stop state for the supervisor.
     ArmState,
+    /// Internal: the supervisor's envelope, residuals and bounds per wire.
+    SupervisorState,
 }
 
 impl Topic {
@@ -35,6 +37,7 @@ impl Topic {
             Topic::SafeCmd => "safe_cmd",
             Topic::DriverStats => "driver_stats",
             Topic::ArmState => "arm_state",
+            Topic::SupervisorState => "supervisor_state",
         }
     }
 

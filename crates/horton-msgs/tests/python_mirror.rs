@@ -25,7 +25,7 @@ fn python_ctypes_mirror_matches_rust_layout() {
     assert_eq!(
         py.len(),
         rust.len(),
-        "the mirror must describe all four types"
+        "the mirror must describe every type in layout::describe()"
     );
     for ((name, size, fields), p) in rust.iter().zip(py) {
         assert_eq!(p["type_name"], *name, "type name");

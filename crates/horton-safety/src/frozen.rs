@@ -2,7 +2,11 @@
 //! reading that stays bit-identical while the wire's model, run from that
 //! reading with the duties the supervisor really issued, says it should have
 //! moved. A wire idling at ambient with zero duty does not move in the model,
-//! so its constant reading is not flagged.
+//! so its constant reading is not flagged. A missing reading (NaN, out of
+//! range) does not restart the watch: a stuck value that comes back after a
+//! blip is still the same stuck value. Detection only: the bound's safety
+//! while a reading may be stuck comes from the envelope
+//! (crates/horton-safety/src/envelope.rs), which ignores repeated readings.
 
 use crate::model::ThermalModel;
 
@@ -54,11 +58,6 @@ impl FrozenDetector {
         }
     }
 
-    /// The reading was invalid: nothing to watch.
-    pub(crate) fn reset(&mut self) {
-        self.watch = None;
-    }
-
     /// Takes a valid reading stamped `stamp_ns`; true if it is frozen.
     pub(crate) fn observe(&mut self, reading_c: f32, stamp_ns: u64) -> bool {
         let bits = reading_c.to_bits();
@@ -82,16 +81,6 @@ impl FrozenDetector {
                 false
             }
         }
-    }
-
-    /// The temperature to bound the duty by: a reading that has not changed
-    /// may be stuck, so never below what the model says the wire reached
-    /// since the reading appeared (the issued duties heat it meanwhile).
-    pub(crate) fn bounding_c(&self, reading_c: f32) -> f64 {
-        let reading_c = f64::from(reading_c);
-        self.watch
-            .filter(|w| w.reading_c == reading_c)
-            .map_or(reading_c, |w| reading_c.max(w.predicted_c))
     }
 
     #[cfg(test)]
@@ -162,23 +151,5 @@ mod tests {
         assert!(d.observe(25.0, 600 * MS));
         // A different reading clears it.
         assert!(!d.observe(25.25, 610 * MS));
-    }
-
-    #[test]
-    fn a_stuck_reading_is_bounded_by_the_prediction() {
-        let mut d = detector();
-        assert!(!d.observe(85.0, 0));
-        assert_eq!(d.bounding_c(85.0), 85.0);
-        for k in 1..=20u64 {
-            d.advance(0.01, 1.0);
-            assert!(!d.observe(85.0, k * 10 * MS));
-        }
-        // 0.2 s at full duty: the model has the wire well above the reading.
-        let predicted = d.predicted_c().unwrap();
-        assert!(predicted > 89.0, "{predicted}");
-        assert_eq!(d.bounding_c(85.0), predicted);
-        // A new reading starts afresh.
-        assert!(!d.observe(86.0, 210 * MS));
-        assert_eq!(d.bounding_c(86.0), 86.0);
     }
 }

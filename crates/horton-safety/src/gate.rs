@@ -1,41 +1,51 @@
 //! The gate: the one place in the project that builds a [`SafeCommand`].
 //!
 //! The rule, per wire i, for the latest sensor sample and the pose
-//! controller's request v (DESIGN.md sections 4 and 5):
+//! controller's request v (DESIGN.md sections 4 and 5; the argument is in
+//! crates/horton-safety/SAFETY_PROOF.md):
 //!
 //! 1. A request that is missing, NaN or infinite counts as 0.
-//! 2. `u_max_i` comes from the wire's temperature through the model
-//!    rediscretized to `sensor_age_max_s + hold_s`, aiming at
-//!    `T_max - margin_c`. The temperature is the reading, or, while the
-//!    reading has not changed (it may be stuck), the model's prediction since
-//!    it appeared when that is higher.
-//! 3. `duty_i = clamp(min(v, u_max_i), 0, 1)`, rounded down to f32.
-//! 4. Zero for every wire if there is no request, the sample is stale, or the
+//! 2. The envelope `[lo, hi]` of the wire's TRUE temperature at the
+//!    measurement runs on with the duties issued and every plant of the
+//!    declared box, and takes the reading if it is fresh and agrees
+//!    (crates/horton-safety/src/envelope.rs).
+//! 3. `T_arrival` = the hottest the wire can be when this command arrives:
+//!    `hi` run over `in_flight_s` with the largest duty still in force.
+//! 4. `u_max_i` = the box's bound over `hold_s` from `T_arrival`, aiming at
+//!    `T_max - margin_c` with the gamma contraction (`robust_u_max`).
+//! 5. `duty_i = clamp(min(v, u_max_i), 0, 1)`, rounded down to f32.
+//! 6. Zero for every wire if there is no request, the sample is stale, or the
 //!    supervisor is disarmed or emergency-stopped (latched until `arm`).
-//! 5. Zero for wire i if its reading is invalid, NaN, out of the sensor's
-//!    range, or frozen.
+//! 7. Zero for wire i if its reading is invalid, NaN, out of the sensor's
+//!    range, frozen, or distrusted by the envelope.
 
 use horton_msgs::{
     FAULT_ALL_ZEROED, FAULT_DISARMED, FAULT_ESTOP, FAULT_NO_POSE_CMD, FAULT_REQUEST_NON_FINITE,
-    FAULT_REQUEST_OUT_OF_RANGE, FAULT_SENSOR_STALE, FAULT_TEMP_FROZEN, FAULT_TEMP_NAN,
-    FAULT_TEMP_OUT_OF_RANGE, PoseCommand, SMA_COUNT, SafeCommand, SensorSample, fault_wire_bit,
-    limited_bit,
+    FAULT_REQUEST_OUT_OF_RANGE, FAULT_SENSOR_STALE, FAULT_TEMP_FROZEN, FAULT_TEMP_IMPLAUSIBLE,
+    FAULT_TEMP_NAN, FAULT_TEMP_OUT_OF_RANGE, PoseCommand, SMA_COUNT, SafeCommand, SensorSample,
+    SupervisorState, fault_wire_bit, limited_bit,
 };
 
-use crate::bound::{SupervisorLimits, f32_at_most, u_max};
+use crate::bound::{SupervisorLimits, f32_at_most, robust_u_max};
+use crate::envelope::{IssuedDuties, WireEnvelope};
 use crate::frozen::FrozenDetector;
 use crate::model::ThermalModel;
+use crate::uncertainty::WireBox;
 use crate::verify::{VerifyReport, verify};
 
 /// The safety supervisor's state: the models at the bound's horizon, the
-/// limits, the frozen detectors, the output sequence and the arm state.
+/// limits, the envelopes and frozen detectors, the duties issued, the output
+/// sequence and the arm state.
 #[derive(Debug, Clone)]
 pub struct Supervisor {
     models: [ThermalModel; SMA_COUNT],
     limits: SupervisorLimits,
+    envelopes: [WireEnvelope; SMA_COUNT],
     frozen: [FrozenDetector; SMA_COUNT],
+    issued: IssuedDuties,
     /// When the last command was issued, and its duties (for the frozen detectors).
     last_issued: Option<(u64, [f32; SMA_COUNT])>,
+    state: SupervisorState,
     seq: u64,
     armed: bool,
     estopped: bool,
@@ -54,8 +64,14 @@ impl Supervisor {
         if !report.passes() {
             return Err(report);
         }
+        // verify() passed: every wire has a box.
+        let boxes = models_at_fit_dt
+            .map(|m| WireBox::new(&m, &limits.uncertainty).expect("verified models have a box"));
         Ok(Supervisor {
             models: core::array::from_fn(|i| report.wires[i].model),
+            envelopes: boxes.map(|b| WireEnvelope::new(b, &limits)),
+            issued: IssuedDuties::new(&limits),
+            state: SupervisorState::empty(),
             limits,
             frozen: models_at_fit_dt.map(|m| {
                 FrozenDetector::new(
@@ -146,20 +162,22 @@ impl Supervisor {
                 }
                 0.0
             };
-            let t_c = match readings[i] {
-                Ok(t_c) => t_c,
-                Err(why) => {
-                    faults |= fault_wire_bit(i) | why;
-                    continue;
-                }
-            };
-            let bound = u_max(
-                &self.models[i],
+            let t_arrival_c = self.arrival_bound_c(i, now_ns);
+            let bound = robust_u_max(
+                self.envelopes[i].wire(),
+                self.limits.hold_s,
                 self.limits.t_bound_c(),
                 self.limits.gamma,
-                t_c,
+                t_arrival_c,
             );
+            self.state.bound_temp_c[i] = t_arrival_c as f32;
+            if let Err(why) = readings[i] {
+                faults |= fault_wire_bit(i) | why;
+                self.state.u_max[i] = 0.0;
+                continue;
+            }
             bounds[i] = f32_at_most(bound);
+            self.state.u_max[i] = bounds[i];
             if all_zero {
                 continue;
             }
@@ -171,9 +189,13 @@ impl Supervisor {
             duty[i] = f32_at_most(if cut >= 0.0 { cut.min(1.0) } else { 0.0 });
         }
 
+        self.issued.record(now_ns, duty);
         self.last_issued = Some((now_ns, duty));
         let seq = self.seq;
         self.seq = self.seq.wrapping_add(1);
+        self.state.seq = seq;
+        self.state.stamp_ns = now_ns;
+        self.state.sensor_seq = sensor.seq;
         SafeCommand {
             seq,
             stamp_ns: now_ns,
@@ -186,9 +208,27 @@ impl Supervisor {
         }
     }
 
+    /// What the last [`Supervisor::gate`] saw and decided, per wire.
+    pub fn state(&self) -> &SupervisorState {
+        &self.state
+    }
+
+    /// Rule 3: the hottest wire `i` can be when a command issued at `now_ns`
+    /// arrives: the envelope's `hi` run over `in_flight_s` under the largest
+    /// duty that may be in force meanwhile (the path is monotone, so its
+    /// ends bound it).
+    fn arrival_bound_c(&self, i: usize, now_ns: u64) -> f64 {
+        let env = &self.envelopes[i];
+        let at_ns = env.at_ns().unwrap_or(now_ns);
+        let in_flight_s = self.limits.in_flight_s() + crate::envelope::TIMING_SLACK_S;
+        let u_in_flight = self.issued.max_in_force(i, at_ns, now_ns);
+        let hi = env.hi_c();
+        hi.max(env.wire().upper(in_flight_s, hi, u_in_flight))
+    }
+
     /// Each wire's trusted reading, or the fault bit saying why it is not.
-    /// Runs the frozen detectors forward over the duties issued since the
-    /// last call.
+    /// Runs the envelopes and the frozen detectors forward over the duties
+    /// issued since the last call; a missing reading resets neither.
     fn read_temperatures(
         &mut self,
         sensor: &SensorSample,
@@ -200,20 +240,51 @@ impl Supervisor {
                 det.advance(elapsed_s, f64::from(u));
             }
         }
-        let l = &self.limits;
-        core::array::from_fn(|i| {
+        // The driver stamps a frame's (earliest) arrival: the wire measured
+        // one frame time before.
+        let measured_ns = sensor
+            .stamp_ns
+            .saturating_sub((self.limits.sensor_wire_s * 1e9) as u64);
+        let l = self.limits;
+        let mut suspect = 0;
+        let mut distrusted = 0;
+        let out = core::array::from_fn(|i| {
+            let env = &mut self.envelopes[i];
+            let from_ns = env.at_ns().unwrap_or(measured_ns);
+            let u_lo = self.issued.min_in_force(i, from_ns, measured_ns);
+            let u_hi = self.issued.max_in_force(i, from_ns, measured_ns);
+            env.advance(measured_ns, u_lo, u_hi);
             let t = sensor.temperature_c[i];
             let why = if !sensor.temperature_valid(i) || t.is_nan() {
-                FAULT_TEMP_NAN
+                Some(FAULT_TEMP_NAN)
             } else if !(l.temp_min_c..=l.temp_max_c).contains(&f64::from(t)) {
-                FAULT_TEMP_OUT_OF_RANGE
-            } else if self.frozen[i].observe(t, sensor.stamp_ns) {
-                return Err(FAULT_TEMP_FROZEN);
+                Some(FAULT_TEMP_OUT_OF_RANGE)
             } else {
-                return Ok(self.frozen[i].bounding_c(t));
+                None
             };
-            self.frozen[i].reset();
-            Err(why)
-        })
+            let seen = env.observe(why.is_none().then_some(t), measured_ns, u_lo, u_hi);
+            self.state.residual_c[i] = seen.residual_c as f32;
+            self.state.envelope_lo_c[i] = env.lo_c() as f32;
+            self.state.envelope_hi_c[i] = env.hi_c() as f32;
+            if seen.suspect {
+                suspect |= 1 << i;
+            }
+            if seen.distrusted {
+                distrusted |= 1 << i;
+            }
+            if let Some(why) = why {
+                return Err(why);
+            }
+            if self.frozen[i].observe(t, sensor.stamp_ns) {
+                Err(FAULT_TEMP_FROZEN)
+            } else if seen.distrusted {
+                Err(FAULT_TEMP_IMPLAUSIBLE)
+            } else {
+                Ok(f64::from(t))
+            }
+        });
+        self.state.suspect = suspect;
+        self.state.distrusted = distrusted;
+        out
     }
 }

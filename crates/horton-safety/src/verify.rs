@@ -10,6 +10,7 @@ use nalgebra::{DMatrix, Schur};
 
 use crate::bound::SupervisorLimits;
 use crate::model::ThermalModel;
+use crate::uncertainty::WireBox;
 
 /// The outcome of one check.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -61,6 +62,12 @@ pub struct WireReport {
     /// Condition 5, a warning: full-duty equilibrium above `T_max - margin`;
     /// n/a when condition 2 fails.
     pub condition5_warning: Check,
+    /// The box of true plants the declared uncertainty allows; None when the
+    /// model has no continuous reading (condition 2 fails).
+    pub wire_box: Option<WireBox>,
+    /// Robust condition 4: the hottest ambient of the box is below
+    /// `T_max - margin`, so the bound leaves some duty; n/a without a box.
+    pub robust_ambient: Check,
     /// `(1 - gamma) a1` of the horizon model: the error map at the bound.
     pub closed_loop_rate: f64,
     pub ambient_c: Option<f64>,
@@ -174,9 +181,16 @@ pub fn verify(
                 } else {
                     (None, None, Check::NotApplicable, Check::NotApplicable)
                 };
+            let wire_box = WireBox::new(fit_model, &limits.uncertainty);
+            let robust_ambient = match wire_box {
+                Some(b) => Check::from_bool(b.ambient_hi_c < t_bound_c),
+                None => Check::NotApplicable,
+            };
             WireReport {
                 index,
                 name: SMA_NAMES[index],
+                wire_box,
+                robust_ambient,
                 fit_model: *fit_model,
                 model,
                 dt_valid: fit_model.dt_s.is_finite() && fit_model.dt_s > 0.0,
@@ -236,6 +250,19 @@ fn limit_problems(l: &SupervisorLimits) -> Vec<String> {
             l.bound_horizon_s()
         ),
     );
+    need(
+        l.sensor_wire_s.is_finite()
+            && l.sensor_wire_s >= 0.0
+            && l.command_wire_s.is_finite()
+            && l.command_wire_s >= 0.0,
+        format!(
+            "sensor_wire_s = {} and command_wire_s = {} must be finite and >= 0",
+            l.sensor_wire_s, l.command_wire_s
+        ),
+    );
+    for p in l.uncertainty.problems() {
+        need(false, p);
+    }
     need(
         l.temp_min_c.is_finite() && l.temp_max_c.is_finite() && l.temp_min_c < l.temp_max_c,
         format!(
@@ -297,6 +324,14 @@ impl VerifyReport {
                 out.push(format!(
                     "{label}: condition 2 (a1 = {:.6} at h = {h:.3} s, {:.6} at dt = {:.3} s; need 0 <= a1 < 1)",
                     w.model.a1, w.fit_model.a1, w.fit_model.dt_s
+                ));
+            }
+            if w.robust_ambient.is_fail() {
+                let b = w.wire_box.expect("a robust check has a box");
+                out.push(format!(
+                    "{label}: the declared uncertainty leaves no usable duty (hottest ambient of the box {:.1} C >= {})",
+                    b.ambient_hi_c,
+                    self.bound_text()
                 ));
             }
             if w.condition4.is_fail() {
@@ -361,7 +396,7 @@ impl fmt::Display for VerifyReport {
         let l = &self.limits;
         writeln!(
             f,
-            "T_max {:.1} C, margin {:.1} C, gamma {} ({}), bound horizon {:.3} s (sensor_age_max_s + hold_s)",
+            "T_max {:.1} C, margin {:.1} C, gamma {} ({}), bound horizon {:.4} s (in flight + hold_s)",
             l.t_max_c,
             l.margin_c,
             l.gamma,

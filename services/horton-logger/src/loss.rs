@@ -49,7 +49,7 @@ mod tests {
     const S: u64 = 1_000_000_000;
 
     fn lost(sensor: u64, safe: u64) -> PerTopic<u64> {
-        PerTopic([sensor, 0, 0, safe, 0])
+        PerTopic([sensor, 0, 0, safe, 0, 0])
     }
 
     #[test]

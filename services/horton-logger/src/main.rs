@@ -13,7 +13,7 @@ mod loss;
 use clap::Parser;
 use horton_bus::{Bus, BusSubscriber, TopicSample, Waiter, Wake, monotonic_ns};
 use horton_log::{GapCounter, LogError, Sample, Session, TOPICS};
-use horton_msgs::{DriverStats, PoseCommand, SafeCommand, SensorSample, Setpoint};
+use horton_msgs::{DriverStats, PoseCommand, SafeCommand, SensorSample, Setpoint, SupervisorState};
 use logfile::{LOG_FILE_NAME, Log};
 use loss::LossReport;
 use std::path::PathBuf;
@@ -58,6 +58,7 @@ struct Inputs {
     pose_cmd: BusSubscriber<PoseCommand>,
     safe_cmd: BusSubscriber<SafeCommand>,
     driver_stats: BusSubscriber<DriverStats>,
+    supervisor_state: BusSubscriber<SupervisorState>,
 }
 
 /// Writes samples and counts them; keeps the first write error.
@@ -115,6 +116,7 @@ fn run(args: Args) -> Result<(), String> {
         pose_cmd: bus.subscriber(buffer).map_err(bus_err)?,
         safe_cmd: bus.subscriber(buffer).map_err(bus_err)?,
         driver_stats: bus.subscriber(buffer).map_err(bus_err)?,
+        supervisor_state: bus.subscriber(buffer).map_err(bus_err)?,
     };
     let waiter = Waiter::new().map_err(bus_err)?;
     let _attached = [
@@ -123,6 +125,7 @@ fn run(args: Args) -> Result<(), String> {
         waiter.attach(&inputs.pose_cmd).map_err(bus_err)?,
         waiter.attach(&inputs.safe_cmd).map_err(bus_err)?,
         waiter.attach(&inputs.driver_stats).map_err(bus_err)?,
+        waiter.attach(&inputs.supervisor_state).map_err(bus_err)?,
     ];
 
     let start_ns = monotonic_ns();
@@ -173,6 +176,7 @@ fn run(args: Args) -> Result<(), String> {
             rec.drain(&inputs.pose_cmd),
             rec.drain(&inputs.safe_cmd),
             rec.drain(&inputs.driver_stats),
+            rec.drain(&inputs.supervisor_state),
         ];
         if let Some(e) = rec.error.take() {
             return Err(format!("cannot write {}: {e}", path.display()));

@@ -5,7 +5,9 @@
 
 use horton_bus::{AllTopics, Bus, BusPublisher};
 use horton_log::{Entry, LogReader, Record, Summary, TOPICS, csv_columns, export_csv, summarize};
-use horton_msgs::{DriverStats, PoseCommand, SafeCommand, SensorSample, Setpoint, Topic};
+use horton_msgs::{
+    DriverStats, PoseCommand, SafeCommand, SensorSample, Setpoint, SupervisorState, Topic,
+};
 use std::fs::File;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
@@ -180,6 +182,7 @@ struct Publishers {
     pose_cmd: BusPublisher<PoseCommand>,
     safe_cmd: BusPublisher<SafeCommand>,
     driver_stats: BusPublisher<DriverStats>,
+    supervisor_state: BusPublisher<SupervisorState>,
     _bus: Bus,
 }
 
@@ -193,6 +196,7 @@ impl Publishers {
             pose_cmd: bus.publisher().unwrap(),
             safe_cmd: bus.publisher().unwrap(),
             driver_stats: bus.publisher().unwrap(),
+            supervisor_state: bus.publisher().unwrap(),
             _topics: topics,
             _bus: bus,
         }
@@ -227,6 +231,12 @@ impl Publishers {
                 seq,
                 window_cycles: 100,
                 ..DriverStats::default()
+            }),
+            Topic::SupervisorState => self.supervisor_state.send(SupervisorState {
+                seq,
+                stamp_ns: seq,
+                sensor_seq: seq,
+                ..SupervisorState::empty()
             }),
             Topic::ArmState => unreachable!("not a recorded topic"),
         }
@@ -273,9 +283,10 @@ fn sigterm_flushes_and_the_export_has_every_sample() {
         (Topic::PoseCmd, 600),
         (Topic::SafeCmd, 600),
         (Topic::DriverStats, 6),
+        (Topic::SupervisorState, 600),
     ];
     let per_round = 100;
-    let mut sent = [0u64; 5];
+    let mut sent = [0u64; 6];
     while sent.iter().zip(&total).any(|(s, (_, n))| s < n) {
         for (i, (topic, n)) in total.iter().enumerate() {
             let upto = (sent[i] + per_round).min(*n);

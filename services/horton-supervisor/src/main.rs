@@ -6,7 +6,7 @@ mod pairing;
 
 use clap::Parser;
 use horton_bus::{Bus, Waiter, Wake, monotonic_ns};
-use horton_msgs::{ArmState, PoseCommand, SafeCommand, SensorSample};
+use horton_msgs::{ArmState, PoseCommand, SafeCommand, SensorSample, SupervisorState};
 use horton_safety::Supervisor;
 use pairing::Pairing;
 use std::path::PathBuf;
@@ -86,6 +86,8 @@ fn run(args: Args) -> Result<(), (u8, String)> {
         .require_single_publisher()
         .map_err(|e| (EXIT_REFUSED, e.to_string()))?;
     let safe_pub = safe_topic.publisher().map_err(bus_err)?;
+    // One state sample per gated sample, for the status line and the log.
+    let state_pub = bus.publisher::<SupervisorState>().map_err(bus_err)?;
     let sensor_sub = bus.subscriber::<SensorSample>(16).map_err(bus_err)?;
     let pose_sub = bus.subscriber::<PoseCommand>(16).map_err(bus_err)?;
     // Under a launcher, arming is the launcher's: it publishes the state every
@@ -104,7 +106,7 @@ fn run(args: Args) -> Result<(), (u8, String)> {
     let wait_ns = (config.supervisor.pose_cmd_wait_s * 1e9) as u64;
     let mut pairing = Pairing::new(wait_ns);
     println!(
-        "horton-supervisor: namespace {ns}, T_max {} C, gamma {}, bound horizon {:.3} s, {}",
+        "horton-supervisor: namespace {ns}, T_max {} C, gamma {}, bound horizon {:.4} s, {}",
         config.supervisor.t_max_c,
         config.supervisor.gamma,
         supervisor.limits().bound_horizon_s(),
@@ -138,6 +140,7 @@ fn run(args: Args) -> Result<(), (u8, String)> {
         for (sample, request) in answers.drain(..) {
             let cmd = supervisor.gate(&sample, request.as_ref(), monotonic_ns());
             safe_pub.send(cmd).map_err(bus_err)?;
+            state_pub.send(*supervisor.state()).map_err(bus_err)?;
             published += 1;
         }
     }

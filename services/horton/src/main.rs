@@ -226,11 +226,17 @@ fn run_verify(config: Option<PathBuf>) -> i32 {
         }
     };
     let report = config.verify();
-    println!("{}: {}", path.display(), verify::render(&report).trim_end());
-    if report.passes() {
+    let cost = config.conservatism();
+    println!(
+        "{}: {}",
+        path.display(),
+        verify::render(&report, cost.as_deref()).trim_end()
+    );
+    let failures = verify::failures(&report, cost.as_deref());
+    if failures.is_empty() {
         up::EXIT_OK
     } else {
-        for line in report.failures() {
+        for line in failures {
             println!("FAIL {line}");
         }
         up::EXIT_VERIFY_FAILED

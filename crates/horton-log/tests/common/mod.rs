@@ -2,7 +2,7 @@
 #![allow(dead_code)]
 
 use horton_log::{LogWriter, Record, Sample, Session};
-use horton_msgs::{DriverStats, PoseCommand, SafeCommand, SensorSample, Setpoint};
+use horton_msgs::{DriverStats, PoseCommand, SafeCommand, SensorSample, Setpoint, SupervisorState};
 
 pub fn session(n: u32) -> Session {
     Session {
@@ -83,14 +83,32 @@ pub fn stats(seq: u64) -> DriverStats {
     }
 }
 
+pub fn supervisor_state(seq: u64) -> SupervisorState {
+    let mut s = SupervisorState {
+        seq,
+        stamp_ns: 70_000 + seq,
+        sensor_seq: seq + 300,
+        residual_c: std::array::from_fn(|i| i as f32 / 8.0 - 0.5),
+        envelope_lo_c: std::array::from_fn(|i| 40.0 + i as f32),
+        envelope_hi_c: std::array::from_fn(|i| 41.5 + i as f32),
+        bound_temp_c: std::array::from_fn(|i| 41.75 + i as f32),
+        u_max: std::array::from_fn(|i| 0.25 + i as f32 / 16.0),
+        suspect: 0b100,
+        distrusted: 0b1000,
+    };
+    s.residual_c[9] = f32::NAN;
+    s
+}
+
 /// One sample of each topic with sequence number `seq`.
-pub fn one_of_each(seq: u64) -> [Sample; 5] {
+pub fn one_of_each(seq: u64) -> [Sample; 6] {
     [
         sensor(seq).into(),
         setpoint(seq).into(),
         pose(seq).into(),
         safe(seq).into(),
         stats(seq).into(),
+        supervisor_state(seq).into(),
     ]
 }
 
@@ -111,6 +129,7 @@ pub fn sample_bits(s: &Sample) -> Vec<u8> {
         Sample::PoseCmd(x) => raw(x),
         Sample::SafeCmd(x) => raw(x),
         Sample::DriverStats(x) => raw(x),
+        Sample::SupervisorState(x) => raw(x),
     }
 }
 

@@ -228,9 +228,10 @@ pub fn run(args: UpArgs) -> i32 {
             topics.sensor.subscriber(1024)?,
             topics.safe_cmd.subscriber(1024)?,
             topics.driver_stats.subscriber(16)?,
+            topics.supervisor_state.subscriber(1024)?,
         ))
     })();
-    let (sensor_sub, safe_sub, stats_sub) = match subs {
+    let (sensor_sub, safe_sub, stats_sub, state_sub) = match subs {
         Ok(s) => s,
         Err(e) => {
             eprintln!("horton: {e}");
@@ -328,6 +329,7 @@ pub fn run(args: UpArgs) -> i32 {
         let _ = sensor_sub.drain(|s: SensorSample| status.on_sensor(&s));
         let _ = safe_sub.drain(|c: SafeCommand| status.on_safe_cmd(&c));
         let _ = stats_sub.drain(|d: DriverStats| status.on_driver_stats(&d));
+        let _ = state_sub.drain(|v: horton_msgs::SupervisorState| status.on_supervisor_state(&v));
         control.serve_pending(|request| handle_request(request, &mut arm, &mut services, &env));
         arm.stamp_ns = horton_bus::monotonic_ns();
         if let Err(e) = arm_pub.send(arm) {

@@ -1,7 +1,9 @@
 //! The launcher's once-a-second status line and the run's summary, from what
 //! it sees on the bus: sensor samples, safe commands and the driver's stats.
 
-use horton_msgs::{DriverStats, SMA_COUNT, SMA_NAMES, SafeCommand, SensorSample, fault_names};
+use horton_msgs::{
+    DriverStats, SMA_COUNT, SMA_NAMES, SafeCommand, SensorSample, SupervisorState, fault_names,
+};
 use std::time::Duration;
 
 /// Counts sequence gaps of one publisher, accepting a restart (seq back to 0).
@@ -29,6 +31,8 @@ pub struct Window {
     pub limited: u32,
     pub faults: u32,
     pub max_temp_c: f32,
+    /// The largest |reading - prediction| of the supervisor's envelope, and its wire.
+    pub worst_residual: Option<(usize, f32)>,
 }
 
 #[derive(Debug, Default)]
@@ -81,6 +85,18 @@ impl Status {
         self.window.faults |= c.faults;
     }
 
+    pub fn on_supervisor_state(&mut self, v: &SupervisorState) {
+        for (i, r) in v.residual_c.iter().enumerate() {
+            let worse = match self.window.worst_residual {
+                Some((_, w)) => r.abs() > w.abs(),
+                None => r.is_finite(),
+            };
+            if r.is_finite() && worse {
+                self.window.worst_residual = Some((i, *r));
+            }
+        }
+    }
+
     pub fn on_driver_stats(&mut self, d: &DriverStats) {
         self.worst_p99_ns = self.worst_p99_ns.max(d.latency_p99_ns);
         self.worst_max_ns = self.worst_max_ns.max(d.latency_max_ns);
@@ -108,8 +124,12 @@ impl Status {
         } else {
             format!(" | faults {}", fault_names(w.faults).join(","))
         };
+        let residual = match w.worst_residual {
+            Some((i, r)) => format!("{} {r:+.2} C", SMA_NAMES[i]),
+            None => "-".to_string(),
+        };
         format!(
-            "[{elapsed_s:6.1}s] loop {rate:5.1} Hz | {latency} | limited {} | Tmax seen {:.1} C | gaps sensor {} cmd {}{faults} | up {services}",
+            "[{elapsed_s:6.1}s] loop {rate:5.1} Hz | {latency} | limited {} | Tmax seen {:.1} C | residual {residual} | gaps sensor {} cmd {}{faults} | up {services}",
             wire_list(w.limited),
             w.max_temp_c,
             self.sensor_gaps.gaps,
@@ -130,6 +150,22 @@ mod tests {
         }
         assert_eq!(g.gaps, 2 + 1);
         assert_eq!(g.restarts, 1);
+    }
+
+    #[test]
+    fn the_worst_residual_is_named_with_its_wire() {
+        let mut st = Status::default();
+        let mut v = SupervisorState::empty();
+        v.residual_c[2] = 0.4;
+        v.residual_c[7] = -1.25;
+        st.on_supervisor_state(&v);
+        v.residual_c = [0.1; SMA_COUNT];
+        st.on_supervisor_state(&v);
+        let line = st.line(1.0, Duration::from_secs(1), "all");
+        assert!(line.contains("residual S1- -1.25 C"), "{line}");
+        // The window was reset.
+        let line = st.line(2.0, Duration::from_secs(1), "all");
+        assert!(line.contains("residual -"), "{line}");
     }
 
     #[test]
