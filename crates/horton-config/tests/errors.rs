@@ -122,3 +122,52 @@ fn config_round_trips_through_toml() {
     let again = parse(&c.to_toml(), Path::new("b.toml")).unwrap();
     assert_eq!(c, again);
 }
+
+#[test]
+fn a_period_shorter_than_a_sensor_frame_on_the_wire_is_refused() {
+    let e = broken(|t| t.replacen("period_ms = 10 ", "period_ms = 1 ", 1));
+    let msg = e.to_string();
+    assert_eq!(e.key(), Some("robot.period_ms"), "{msg}");
+    assert!(
+        msg.contains("robot.baud = 115200") && msg.contains("4.167 ms") && msg.contains("1 ms"),
+        "{msg}"
+    );
+    // 5 ms is longer than 4.17 ms: accepted.
+    let text = default_text().replacen("period_ms = 10 ", "period_ms = 5 ", 1);
+    parse(&text, Path::new("ok.toml")).unwrap();
+}
+
+#[test]
+fn uncertainty_keys_are_validated_and_named() {
+    for (edit, key) in [
+        ("a2_rel = 0.1", "a2_rel = 1.0"),
+        ("tau_rel = 0.1", "tau_rel = -0.1"),
+        ("reading_c = 0.6", "reading_c = -1.0"),
+        ("sensor_lag_s = 0.1", "sensor_lag_s = -0.5"),
+    ] {
+        let name = edit.split(' ').next().unwrap();
+        let e = broken(|t| t.replacen(edit, key, 1));
+        assert_eq!(
+            e.key(),
+            Some(format!("supervisor.uncertainty.{name}").as_str()),
+            "{e}"
+        );
+    }
+    let e = broken(|t| t.replacen("ambient_c = 3.0", "ambient_c = nan", 1));
+    assert_eq!(e.key(), Some("supervisor.uncertainty.ambient_c"), "{e}");
+    let e = broken(|t| t.replacen("link_latency_s = 0.0", "link_latncy_s = 0.0", 1));
+    assert!(e.to_string().contains("link_latncy_s"), "{e}");
+}
+
+#[test]
+fn the_limits_carry_the_uncertainty_and_both_wire_times() {
+    let c = horton_config::load(&repo_file("config/horton.toml")).unwrap();
+    let l = c.supervisor_limits();
+    assert_eq!(l.uncertainty.a2_rel, 0.1);
+    assert_eq!(l.uncertainty.reading_c, 0.6);
+    assert!((l.sensor_wire_s - 48.0 * 10.0 / 115_200.0).abs() < 1e-12);
+    assert!((l.command_wire_s - 32.0 * 10.0 / 115_200.0).abs() < 1e-12);
+    assert!(
+        (l.bound_horizon_s() - (0.02 + l.sensor_wire_s + l.command_wire_s + 0.02)).abs() < 1e-12
+    );
+}

@@ -13,6 +13,9 @@ use std::io::{self, Read};
 const READ_CHUNK: usize = 64 * 1024;
 
 /// One step through a log.
+// Entries are handled one at a time; boxing the record would cost an
+// allocation per record read.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, PartialEq)]
 pub enum Entry {
     /// A whole record of `len` bytes (its frame included) at byte `offset`.

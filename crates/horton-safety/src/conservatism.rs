@@ -39,7 +39,8 @@ impl WireConservatism {
     /// The bound leaves the wire practically no duty: a full request heats
     /// it by less than 1 C.
     pub fn unusable(&self) -> bool {
-        !(self.steady_c > self.ambient_c + 1.0)
+        // NaN counts as unusable.
+        self.steady_c.partial_cmp(&(self.ambient_c + 1.0)) != Some(core::cmp::Ordering::Greater)
     }
 }
 
@@ -69,7 +70,7 @@ pub fn conservatism(
     let per_sample = ((period_s / PLANT_STEP_S).round() as u64).max(1);
     for step in 0..steps {
         let t_s = step as f64 * PLANT_STEP_S;
-        if step % per_sample == 0 {
+        if step.is_multiple_of(per_sample) {
             let k = step / per_sample;
             let stamp_ns = ((t_s + limits.sensor_wire_s) * 1e9) as u64;
             let sample = SensorSample {

@@ -44,6 +44,10 @@ pub const REPEAT_MEMORY: usize = 2;
 pub const DISTRUST_AFTER_S: f64 = 0.03;
 /// A distrusted wire's readings must agree this long in a row to trust it again.
 pub const TRUST_AGAIN_AFTER_S: f64 = 1.0;
+/// Always part of `|reading - s|`: the wire format's centi-degree step
+/// (crates/horton-protocol) and f32 rounding, so that an exact model with
+/// `reading_c = 0` does not distrust its own readings.
+pub const READING_RESOLUTION_C: f64 = 0.01;
 /// Uncertainty of a measurement's time beyond the link latency (clock
 /// mapping, rounding of stamps).
 pub const TIMING_SLACK_S: f64 = 0.001;
@@ -175,7 +179,7 @@ impl WireEnvelope {
         let hi_c = limits.t_max_c;
         WireEnvelope {
             wire,
-            reading_c: u.reading_c,
+            reading_c: u.reading_c + READING_RESOLUTION_C,
             lag_s,
             slack_s: u.link_latency_s + TIMING_SLACK_S,
             lo_c: wire.ambient_lo_c,

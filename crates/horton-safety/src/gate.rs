@@ -46,6 +46,8 @@ pub struct Supervisor {
     /// When the last command was issued, and its duties (for the frozen detectors).
     last_issued: Option<(u64, [f32; SMA_COUNT])>,
     state: SupervisorState,
+    /// Rule 3's temperature per wire at the last gate, unrounded.
+    arrival_c: [f64; SMA_COUNT],
     seq: u64,
     armed: bool,
     estopped: bool,
@@ -72,6 +74,7 @@ impl Supervisor {
             envelopes: boxes.map(|b| WireEnvelope::new(b, &limits)),
             issued: IssuedDuties::new(&limits),
             state: SupervisorState::empty(),
+            arrival_c: [f64::NAN; SMA_COUNT],
             limits,
             frozen: models_at_fit_dt.map(|m| {
                 FrozenDetector::new(
@@ -171,6 +174,7 @@ impl Supervisor {
                 t_arrival_c,
             );
             self.state.bound_temp_c[i] = t_arrival_c as f32;
+            self.arrival_c[i] = t_arrival_c;
             if let Err(why) = readings[i] {
                 faults |= fault_wire_bit(i) | why;
                 self.state.u_max[i] = 0.0;
@@ -206,6 +210,17 @@ impl Supervisor {
             limited,
             faults,
         }
+    }
+
+    /// The box of true plants of wire `i`.
+    pub fn wire_box(&self, i: usize) -> &WireBox {
+        self.envelopes[i].wire()
+    }
+
+    /// The temperature each wire's bound was computed at by the last
+    /// [`Supervisor::gate`] (rule 3), unrounded.
+    pub fn arrival_c(&self) -> &[f64; SMA_COUNT] {
+        &self.arrival_c
     }
 
     /// What the last [`Supervisor::gate`] saw and decided, per wire.

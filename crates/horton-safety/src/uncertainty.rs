@@ -97,8 +97,7 @@ impl WireBox {
         let tau_s = model.time_constant_s()?;
         let ambient_c = model.ambient_c()?;
         let b = model.a2 / ((1.0 - model.a1) * tau_s);
-        if !(b.is_finite() && tau_s.is_finite() && ambient_c.is_finite())
-            || !u.problems().is_empty()
+        if !(b.is_finite() && tau_s.is_finite() && ambient_c.is_finite() && u.problems().is_empty())
         {
             return None;
         }

@@ -326,7 +326,8 @@ impl VerifyReport {
                     w.model.a1, w.fit_model.a1, w.fit_model.dt_s
                 ));
             }
-            if w.robust_ambient.is_fail() {
+            // Condition 4 already names a wire whose nominal ambient is too hot.
+            if w.robust_ambient.is_fail() && !w.condition4.is_fail() {
                 let b = w.wire_box.expect("a robust check has a box");
                 out.push(format!(
                     "{label}: the declared uncertainty leaves no usable duty (hottest ambient of the box {:.1} C >= {})",

@@ -2,7 +2,7 @@
 //! limited bits, rounding, and the closed loop at the bound.
 
 use horton_msgs::*;
-use horton_safety::{Supervisor, SupervisorLimits, ThermalModel, u_max};
+use horton_safety::{Supervisor, SupervisorLimits, ThermalModel, robust_u_max, u_max};
 
 const MS: u64 = 1_000_000;
 
@@ -32,10 +32,17 @@ fn request(duty: [f32; SMA_COUNT]) -> PoseCommand {
     }
 }
 
-/// The f64 bound the gate should compute for wire `i` at reading `t_c`.
-fn exact_bound(sup: &Supervisor, i: usize, t_c: f32) -> f64 {
+/// The f64 bound the last gate should have computed for wire `i`, from the
+/// temperature it computed it at (rule 3).
+fn exact_bound(sup: &Supervisor, i: usize) -> f64 {
     let l = sup.limits();
-    u_max(&sup.models()[i], l.t_bound_c(), l.gamma, f64::from(t_c))
+    robust_u_max(
+        sup.wire_box(i),
+        l.hold_s,
+        l.t_bound_c(),
+        l.gamma,
+        sup.arrival_c()[i],
+    )
 }
 
 #[test]
@@ -55,7 +62,8 @@ fn a_passing_request_goes_through_with_its_fields() {
         for i in 0..SMA_COUNT {
             // At 30 C the bound lies well above 1 and is reported unclamped.
             assert!(cmd.u_max[i] > 1.0);
-            assert!(f64::from(cmd.u_max[i]) <= exact_bound(&sup, i, 30.0));
+            assert!(f64::from(cmd.u_max[i]) <= exact_bound(&sup, i));
+            assert!(exact_bound(&sup, i) - f64::from(cmd.u_max[i]) < 1e-6);
         }
     }
 }
@@ -138,15 +146,18 @@ fn an_out_of_range_temperature_zeroes_its_wire() {
     assert_eq!(cmd.duty[2], 0.0);
     assert_eq!(cmd.duty[6], 0.0);
     assert_eq!(cmd.duty[7], 0.0);
-    assert_eq!(cmd.duty[0], 0.5);
+    // -20 C is in range but below any ambient the model allows: not
+    // zeroed yet (one sample is not enough to distrust), and the bound
+    // rests on the envelope, not on that reading.
+    assert!(cmd.duty[0] > 0.3 && cmd.duty[0] <= 0.5, "{}", cmd.duty[0]);
     // 400 C is a valid reading far above T_max: the bound is negative, the duty 0.
     assert!(cmd.u_max[1] < 0.0);
     assert_eq!(cmd.duty[1], 0.0);
-    assert_eq!(cmd.limited, limited_bit(1));
+    assert_eq!(cmd.limited, limited_bit(0) | limited_bit(1));
 }
 
 #[test]
-fn frozen_reading_is_caught_and_ambient_idle_is_not() {
+fn a_stuck_reading_is_caught_and_ambient_idle_is_not() {
     let mut sup = supervisor(true);
     // Wire 4 is asked for full duty but its reading never changes; the other
     // wires idle at ambient with zero duty and equally constant readings;
@@ -157,38 +168,39 @@ fn frozen_reading_is_caught_and_ambient_idle_is_not() {
     duty[5] = 0.3;
     let mut temps = [25.0; SMA_COUNT];
     temps[5] = steady_c;
-    let mut first_frozen = None;
+    let mut first_flagged = None;
     for k in 0..100u64 {
         let now = k * 10 * MS;
         let cmd = sup.gate(&sample(k, now, temps), Some(&request(duty)), now);
-        let frozen = cmd.faults & FAULT_TEMP_FROZEN != 0;
-        if frozen {
+        if cmd.faults != 0 {
+            // Only wire 4, as implausible (the envelope) or frozen.
             assert_eq!(
-                cmd.faults,
-                fault_wire_bit(4) | FAULT_TEMP_FROZEN,
+                cmd.faults & !(FAULT_TEMP_IMPLAUSIBLE | FAULT_TEMP_FROZEN),
+                fault_wire_bit(4),
                 "step {k}"
             );
-            assert_eq!(cmd.duty[4], 0.0);
-            first_frozen.get_or_insert(k);
+            assert_eq!(cmd.duty[4], 0.0, "step {k}");
+            first_flagged.get_or_insert(k);
         } else {
-            assert_eq!(cmd.faults, 0, "step {k}");
-            assert_eq!(cmd.duty[4], 1.0, "step {k}");
+            assert!(first_flagged.is_none(), "step {k}: wire 4 trusted again");
+            assert!(cmd.duty[4] > 0.9, "step {k}: {}", cmd.duty[4]);
         }
         assert_eq!(cmd.duty[5], 0.3, "step {k}");
     }
-    // Full duty for 0.5 s from 25 C should have raised it ~20 C: flagged once
-    // the reading has been identical for frozen_window_s.
-    assert_eq!(first_frozen, Some(50));
-
-    // A changed reading clears it at once.
+    // Full duty from 25 C heats the coolest plant of the model ~0.45 C per
+    // sample: the stuck reading leaves the envelope within a few samples
+    // and stays out for DISTRUST_AFTER_S.
+    let k = first_flagged.expect("the stuck reading is caught");
+    assert!(k <= 10, "caught only at step {k}");
+    // A changed reading that still disagrees does not re-enable the wire.
     temps[4] = 25.25;
     let cmd = sup.gate(
-        &sample(100, 1_000 * MS, temps),
+        &sample(101, 1_010 * MS, temps),
         Some(&request(duty)),
-        1_000 * MS,
+        1_010 * MS,
     );
-    assert_eq!(cmd.faults, 0);
-    assert_eq!(cmd.duty[4], 1.0);
+    assert_eq!(cmd.faults, fault_wire_bit(4) | FAULT_TEMP_IMPLAUSIBLE);
+    assert_eq!(cmd.duty[4], 0.0);
 }
 
 #[test]
@@ -268,7 +280,7 @@ fn limited_bits_mark_the_wires_cut_to_their_bound() {
     let cmd = sup.gate(&sample(1, 0, temps), Some(&request(duty)), 0);
     assert_eq!(cmd.limited, limited_bit(4));
     assert_eq!(cmd.faults, 0);
-    let bound = exact_bound(&sup, 4, 89.0);
+    let bound = exact_bound(&sup, 4);
     assert!(bound > 0.3 && bound < 0.9, "{bound}");
     assert_eq!(cmd.duty[4], cmd.u_max[4]);
     assert!(f64::from(cmd.duty[4]) <= bound);
@@ -316,24 +328,24 @@ fn requests_that_are_not_duties() {
 
 #[test]
 fn the_bound_is_never_rounded_up() {
-    let mut sup = supervisor(true);
-    // Find readings near T_max whose bound f32 rounding would raise.
+    // Readings near T_max, each on a fresh supervisor; count those whose
+    // bound f32 rounding would raise.
     let mut checked = 0;
     for k in 0..2_000 {
         let t = 85.0f32 + k as f32 * 0.0025;
-        let bound = exact_bound(&sup, 0, t);
-        if f64::from(bound as f32) <= bound || !(0.0..1.0).contains(&bound) {
-            continue;
-        }
+        let mut sup = supervisor(true);
         let cmd = sup.gate(
             &sample(k, 0, [t; SMA_COUNT]),
             Some(&request([1.0; SMA_COUNT])),
             0,
         );
+        let bound = exact_bound(&sup, 0);
         assert!(f64::from(cmd.u_max[0]) <= bound, "t {t}");
         assert!(f64::from(cmd.duty[0]) <= bound, "t {t}");
-        assert_eq!(cmd.u_max[0], (bound as f32).next_down(), "t {t}");
-        checked += 1;
+        if f64::from(bound as f32) > bound && (0.0..1.0).contains(&bound) {
+            assert_eq!(cmd.u_max[0], (bound as f32).next_down(), "t {t}");
+            checked += 1;
+        }
     }
     assert!(
         checked > 100,
@@ -362,29 +374,29 @@ fn the_closed_loop_at_the_bound_contracts_at_one_minus_gamma_a1() {
     }
     assert!((t - limits.t_max_c).abs() < 50.0 * rate.powi(40));
 
-    // Through the gate: a full-duty request from 88.5 C, where u_max < 1, so
-    // the bound alone sets the duty (up to the f32 rounding of the duty).
+    // Through the gate, on the exact model: a full-duty request from
+    // 88.5 C, where u_max < 1, so the bound alone sets the duty; the wire
+    // approaches T_max from below and never passes it.
     let mut sup = supervisor(true);
+    let m = horton();
     let mut t = 88.5f64;
-    for k in 0..20u64 {
-        let now = k * 40 * MS;
-        let reading = t as f32;
+    for k in 0..200u64 {
+        let now = k * 10 * MS;
         let cmd = sup.gate(
-            &sample(k, now, [reading; SMA_COUNT]),
+            &sample(k, now, [t as f32; SMA_COUNT]),
             Some(&request([1.0; SMA_COUNT])),
             now,
         );
-        assert_eq!(cmd.limited, (1 << SMA_COUNT) - 1, "step {k}");
-        let next = h.step(f64::from(reading), f64::from(cmd.duty[0]));
-        let e = f64::from(reading) - limits.t_max_c;
-        let e_next = next - limits.t_max_c;
-        assert!(
-            (e_next - rate * e).abs() < 1e-5,
-            "step {k}: {e} -> {e_next}"
+        assert_eq!(
+            cmd.limited,
+            (1 << SMA_COUNT) - 1,
+            "step {k}: {cmd:?} {:?}",
+            sup.state()
         );
-        assert!(next <= limits.t_max_c);
-        t = next;
+        t = m.step(t, f64::from(cmd.duty[0]));
+        assert!(t <= limits.t_max_c, "step {k}: {t}");
     }
+    assert!(t > limits.t_max_c - 0.5, "settled at {t}");
 }
 
 #[test]
@@ -416,7 +428,7 @@ fn the_margin_lowers_the_bound() {
         0,
     );
     let h = sup.models()[0];
-    // 85 C is the bound now: the duty holds it there, not at 90 C.
-    assert!((h.step(85.0, f64::from(cmd.duty[0])) - 85.0).abs() < 1e-5);
+    // 85 C is the bound now: the duty keeps it there, not at 90 C.
     assert!(h.step(85.0, f64::from(cmd.duty[0])) <= 85.0);
+    assert!(cmd.duty[0] > 0.3, "{}", cmd.duty[0]);
 }
