@@ -4,7 +4,7 @@
 use horton_bus::{Bus, TopicSample, Waiter, Wake};
 use horton_msgs::{
     ArmState, DriverStats, FAULT_NO_POSE_CMD, PoseCommand, SafeCommand, SensorSample, Setpoint,
-    Topic, VALID_ALL_ANGLES, VALID_ALL_TEMPS,
+    SupervisorState, Topic, VALID_ALL_ANGLES, VALID_ALL_TEMPS,
 };
 use std::time::{Duration, Instant};
 
@@ -118,17 +118,33 @@ fn round_trip_topic(topic: Topic) {
                 estop: 1,
             },
         ),
+        Topic::SupervisorState => round_trip(
+            tag,
+            SupervisorState {
+                seq: 1,
+                stamp_ns: 2,
+                sensor_seq: 3,
+                residual_c: std::array::from_fn(|i| i as f32 / 8.0 - 0.5),
+                envelope_lo_c: std::array::from_fn(|i| 30.0 + i as f32),
+                envelope_hi_c: std::array::from_fn(|i| 31.0 + i as f32),
+                bound_temp_c: std::array::from_fn(|i| 31.5 + i as f32),
+                u_max: std::array::from_fn(|i| 1.0 - i as f32 / 16.0),
+                suspect: 0b100,
+                distrusted: 0b10,
+            },
+        ),
     }
 }
 
 /// Every topic of the stack, public and internal.
-const EVERY_TOPIC: [Topic; 6] = [
+const EVERY_TOPIC: [Topic; 7] = [
     Topic::Sensor,
     Topic::Setpoint,
     Topic::PoseCmd,
     Topic::SafeCmd,
     Topic::DriverStats,
     Topic::ArmState,
+    Topic::SupervisorState,
 ];
 
 #[test]

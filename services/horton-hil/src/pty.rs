@@ -90,7 +90,7 @@ impl Pty {
     /// Clears the exclusive flag (TIOCEXCL) a driver may have set. On a real
     /// port the last close clears it; here the simulator keeps the tty open,
     /// so a driver that set it and was killed would keep an ordinary user's
-    /// restarted driver out (EBUSY; DESIGN.md section 7). Called when the
+    /// restarted driver out (EBUSY; docs/ARCHITECTURE.md section 9). Called when the
     /// link is lost, i.e. when a real port would have been closed.
     pub fn release_exclusive(&self) -> io::Result<()> {
         // SAFETY: an argument-less ioctl on a descriptor we own.
