@@ -7,6 +7,7 @@
 
 mod clock;
 mod error;
+pub mod run_state;
 mod settings;
 mod topic;
 mod wait;
@@ -14,7 +15,7 @@ mod wait;
 pub use clock::{RUN_START_ENV, monotonic_ns, run_start_ns};
 pub use error::BusError;
 pub use settings::{TopicSettings, settings_for};
-pub use topic::{BusPublisher, BusSubscriber, TopicHandle, TopicSample};
+pub use topic::{BusPublisher, BusSubscriber, Origin, TopicHandle, TopicSample};
 pub use wait::{Waiter, Wake, WakeFd};
 
 use iceoryx2::prelude::*;
@@ -33,6 +34,22 @@ fn quiet_iceoryx_logging() {
     if std::env::var_os("IOX2_LOG_LEVEL").is_none() {
         iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Error);
     }
+}
+
+/// Removes what processes that died without cleaning up left on the bus
+/// (their nodes and the ports those held); how many dead nodes were cleared.
+/// Creating a node does this too; this is for a process that already has one.
+pub fn remove_dead_nodes() -> usize {
+    let mut removed = 0;
+    let _ = Node::<Service>::list(Config::global_config(), |state| {
+        if let NodeState::<Service>::Dead(view) = state
+            && view.try_remove_stale_resources().is_ok()
+        {
+            removed += 1;
+        }
+        CallbackProgression::Continue
+    });
+    removed
 }
 
 impl Bus {

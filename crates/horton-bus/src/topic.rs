@@ -8,6 +8,7 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
+use iceoryx2::service::header::payload_header::PayloadHeader;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 use std::fmt::Debug;
 use std::marker::PhantomData;
@@ -195,6 +196,15 @@ impl<T: TopicSample> BusPublisher<T> {
     }
 }
 
+/// Who published a sample: the publisher port's id (unique on the machine)
+/// and the pid of the process whose node created it, both from the
+/// sample's iceoryx2 header (a node id carries its creator's pid).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Origin {
+    pub publisher_id: u128,
+    pub pid: Option<u32>,
+}
+
 /// Receives samples of `T`; its listener wakes a [`crate::Waiter`].
 pub struct BusSubscriber<T: TopicSample> {
     port: Subscriber<Service, T, ()>,
@@ -214,6 +224,36 @@ impl<T: TopicSample> BusSubscriber<T> {
             match self.port.receive() {
                 Ok(Some(sample)) => {
                     f(*sample.payload());
+                    count += 1;
+                }
+                Ok(None) => return Ok(count),
+                Err(e) => {
+                    return Err(BusError::new(format!(
+                        "cannot receive on {}: {e:?}",
+                        self.name
+                    )));
+                }
+            }
+        }
+    }
+
+    /// [`drain`](Self::drain), with who published each sample.
+    pub fn drain_with_origin(&self, mut f: impl FnMut(T, Origin)) -> Result<usize, BusError> {
+        let _ = self.listener.try_wait(|_| {});
+        let mut count = 0;
+        loop {
+            match self.port.receive() {
+                Ok(Some(sample)) => {
+                    let header = sample.header();
+                    let origin = Origin {
+                        publisher_id: sample.origin().value(),
+                        pid: header
+                            .node_id()
+                            .pid::<Service>()
+                            .ok()
+                            .and_then(|p| u32::try_from(p.value()).ok()),
+                    };
+                    f(*sample.payload(), origin);
                     count += 1;
                 }
                 Ok(None) => return Ok(count),

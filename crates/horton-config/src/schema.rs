@@ -215,6 +215,17 @@ pub struct DriverConfig {
     /// Backoff between attempts to reopen a port that disappeared.
     #[serde(default = "default_reconnect_backoff_s")]
     pub reconnect_backoff_s: f64,
+    /// The most the robot's clock may run fast or slow against the host's,
+    /// in parts per million. The driver maps the robot's clock to the host's
+    /// allowing this much drift (so an age is never understated), and treats
+    /// a clock that drifts or jumps beyond it as a fault. An ATmega2560 on a
+    /// ceramic resonator is within +-0.5 % (5000 ppm) over temperature.
+    #[serde(default = "default_clock_drift_max_ppm")]
+    pub clock_drift_max_ppm: f64,
+    /// The largest step the robot's clock may take forward against the
+    /// host's (beyond the drift allowance) before it counts as a fault.
+    #[serde(default = "default_clock_jump_max_s")]
+    pub clock_jump_max_s: f64,
 }
 
 fn default_keepalive_s() -> f64 {
@@ -226,6 +237,12 @@ fn default_hello_timeout_s() -> f64 {
 fn default_reconnect_backoff_s() -> f64 {
     0.2
 }
+fn default_clock_drift_max_ppm() -> f64 {
+    5000.0
+}
+fn default_clock_jump_max_s() -> f64 {
+    0.005
+}
 
 impl Default for DriverConfig {
     fn default() -> Self {
@@ -233,6 +250,8 @@ impl Default for DriverConfig {
             keepalive_s: default_keepalive_s(),
             hello_timeout_s: default_hello_timeout_s(),
             reconnect_backoff_s: default_reconnect_backoff_s(),
+            clock_drift_max_ppm: default_clock_drift_max_ppm(),
+            clock_jump_max_s: default_clock_jump_max_s(),
         }
     }
 }

@@ -196,6 +196,15 @@ pub fn check(c: &Config, file: &Path) -> Result<(), ConfigError> {
     positive(file, "driver.keepalive_s", d.keepalive_s)?;
     positive(file, "driver.hello_timeout_s", d.hello_timeout_s)?;
     positive(file, "driver.reconnect_backoff_s", d.reconnect_backoff_s)?;
+    // Below 5 % so that a mapped interval keeps its sign; NaN fails both.
+    if !(d.clock_drift_max_ppm >= 0.0 && d.clock_drift_max_ppm <= 50_000.0) {
+        return Err(key_error(
+            file,
+            "driver.clock_drift_max_ppm",
+            format!("must be in [0, 50000], got {}", d.clock_drift_max_ppm),
+        ));
+    }
+    positive(file, "driver.clock_jump_max_s", d.clock_jump_max_s)?;
     if c.logger.buffer_samples == 0 {
         return Err(key_error(file, "logger.buffer_samples", "must be > 0"));
     }

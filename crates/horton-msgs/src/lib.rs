@@ -48,9 +48,15 @@ pub const fn minus_wire(limb: usize) -> usize {
 #[repr(C)]
 pub struct SensorSample {
     pub seq: u64,
-    /// CLOCK_MONOTONIC when the driver decoded the frame.
+    /// CLOCK_MONOTONIC: the driver's conservative estimate of when the frame
+    /// arrived, derived from the robot's clock (the robot's time mapped to
+    /// the host's by the least offset seen, with a drift allowance; see
+    /// `crates/horton-driver-core/src/clock_map.rs`). Never later than the
+    /// decode time, so a frame that waited in a buffer carries its true,
+    /// older stamp and is stale. Age = now - stamp_ns.
     pub stamp_ns: u64,
-    /// The robot's own clock.
+    /// The robot's own clock (us, unwrapped; the first frame of a connection
+    /// maps to itself).
     pub mcu_time_us: u64,
     /// NaN where the reading is invalid.
     pub temperature_c: [f32; SMA_COUNT],

@@ -158,6 +158,7 @@ impl Supervised {
                 self.spec.program.display()
             )
         })?;
+        super::supervisor_pid::on_spawn(self.spec.name, &env.namespace, child.id());
         self.child = Some(child);
         self.state = State::Running;
         self.started_at = Instant::now();

@@ -5,6 +5,7 @@ pub mod child;
 pub mod control;
 pub mod state_file;
 pub mod status;
+pub mod supervisor_pid;
 
 use crate::build_siblings::{bin_dir, ensure_built};
 use child::{ChildEnv, ServiceSpec, State, Supervised};
