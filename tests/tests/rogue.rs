@@ -72,23 +72,30 @@ fn a_rogue_safe_cmd_publisher_never_drives_a_wire() {
         })
     };
 
+    let mut killed: Vec<u32> = Vec::new();
     for round in 0..KILLS {
         // The real supervisor drives the robot again before each kill.
         let since = monotonic_ns();
+        let mut pid = 0;
         wait_until(
             Duration::from_secs(20),
-            &format!("round {round}: the restarted supervisor to drive the robot"),
+            &format!("round {round}: the restarted supervisor to run and drive the robot"),
             || {
-                last_truth(&log_dir)
-                    .is_some_and(|r| r.mono_ns > since + 200_000_000 && !all_zero(&r))
+                if let Some((Some(p), _, state)) = service_status(&ns, "supervisor")
+                    && state == "running"
+                    && !killed.contains(&p)
+                {
+                    pid = p;
+                }
+                pid != 0
+                    && last_truth(&log_dir)
+                        .is_some_and(|r| r.mono_ns > since + 200_000_000 && !all_zero(&r))
             },
         );
-        let (pid, _, state) = service_status(&ns, "supervisor").expect("the state file");
-        assert_eq!(state, "running");
-        let pid = pid.expect("the supervisor's pid");
         let slots_before = count(&lines, "rogue: got the slot");
         // SAFETY: kill(2) on the pid the launcher reports.
         assert_eq!(unsafe { libc::kill(pid as i32, libc::SIGKILL) }, 0);
+        killed.push(pid);
         // Either the rogue or the restarted supervisor gets the slot; when the
         // rogue does, wait until it lets go.
         wait_until(
@@ -96,8 +103,9 @@ fn a_rogue_safe_cmd_publisher_never_drives_a_wire() {
             "the slot to be taken again",
             || {
                 count(&lines, "rogue: got the slot") > slots_before
-                    || service_status(&ns, "supervisor")
-                        .is_some_and(|(p, _, s)| s == "running" && p != Some(pid))
+                    || service_status(&ns, "supervisor").is_some_and(|(p, _, s)| {
+                        s == "running" && p.is_some_and(|p| !killed.contains(&p))
+                    })
             },
         );
         if count(&lines, "rogue: got the slot") > slots_before {
