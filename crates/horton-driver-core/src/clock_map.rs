@@ -47,6 +47,10 @@
 //!   below `G` by much. It fires falsely only if every frame was delayed by
 //!   more than half the jump bound.
 //!
+//! Both `Ahead` checks start [`WARMUP_NS`] of robot time into a connection
+//! (a robot just started may deliver its first frames late); the step-back
+//! check holds from the second frame.
+//!
 //! A clock running slow past the bound makes ages overstated (point 3 with
 //! `d > r` adds `(d - r) W`): frames go stale and are answered with zeros,
 //! which is safe; it shows as stale frames, not as a clock fault.
@@ -58,6 +62,11 @@ pub const WINDOW_NS: u64 = 500_000_000;
 /// Robot time between anchors, and how many are kept.
 const ANCHOR_EVERY_NS: i128 = 1_000_000_000;
 const ANCHORS: usize = 8;
+/// Robot time after a connection's first frame before the `Ahead` checks
+/// start: the first frames may all have been delayed (a robot or host
+/// just started), and a check against them would fire falsely. Meanwhile
+/// a stamp is still never later than its decode time.
+pub const WARMUP_NS: u64 = 1_000_000_000;
 
 /// Why the robot's clock is not to be trusted.
 #[derive(Debug, Clone, PartialEq)]
@@ -161,7 +170,9 @@ impl ClockMap {
             .anchors
             .iter()
             .map(|&(m, o)| o - self.allowance(robot_ns - m));
+        let warm = robot_ns >= i128::from(WARMUP_NS);
         if let Some(bound) = g.into_iter().chain(anchor_bounds).max()
+            && warm
             && offset < bound - self.jump_max_ns
         {
             return Err(ClockFault::Ahead {
@@ -172,7 +183,7 @@ impl ClockMap {
             .anchors
             .back()
             .is_none_or(|&(m, _)| robot_ns - m >= ANCHOR_EVERY_NS);
-        if anchor_due && g.is_none_or(|g| offset <= g + self.jump_max_ns / 2) {
+        if warm && anchor_due && g.is_none_or(|g| offset <= g + self.jump_max_ns / 2) {
             if self.anchors.len() == ANCHORS {
                 self.anchors.pop_front();
             }
@@ -343,7 +354,15 @@ mod tests {
         let (k, e) = caught.expect("a 1.5 % fast clock must be caught");
         // (1.5 % - 0.5 %) of the time since the first anchor exceeds 5 ms
         // after 0.5 s; anchors come every second.
-        assert!((50..160).contains(&k), "caught at frame {k}: {e}");
+        // The checks start after the warm-up.
+        assert!((100..260).contains(&k), "caught at frame {k}: {e}");
+    }
+
+    #[test]
+    fn delayed_first_frames_are_no_fault() {
+        let mut map = ClockMap::new(5000.0, 5 * MS);
+        // A robot just started: its first three frames 10 ms late, then prompt.
+        run(&mut map, 300, 0, 0.0, |k| if k < 3 { 10 * MS } else { 0 });
     }
 
     #[test]

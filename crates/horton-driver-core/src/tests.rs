@@ -299,10 +299,17 @@ fn a_robot_clock_stepping_back_is_a_fault_zeros_and_a_new_connection() {
 #[test]
 fn a_robot_clock_jumping_ahead_is_a_fault() {
     let (mut d, mut out) = connected();
-    d.on_bytes(1010 * MS, &sensor(0, 0), &mut out);
-    d.on_bytes(1020 * MS, &sensor(1, 10_000), &mut out);
+    // Past the clock map's warm-up: 1.5 s of prompt frames.
+    for k in 0..150u32 {
+        d.on_bytes(
+            1010 * MS + u64::from(k) * 10 * MS,
+            &sensor(k, k * 10_000),
+            &mut out,
+        );
+    }
+    assert!(!out.close_port);
     // 10 ms later on the host, 1 s later on the robot.
-    d.on_bytes(1030 * MS, &sensor(2, 1_010_000), &mut out);
+    d.on_bytes(2510 * MS, &sensor(150, 2_500_000), &mut out);
     assert!(
         matches!(out.events.last(), Some(Event::LinkLost(why)) if why.contains("ahead")),
         "{:?}",
