@@ -526,6 +526,3 @@ fn decoder_counts(d: &DecoderStats) -> [u64; 4] {
         d.dropped_bytes,
     ]
 }
-
-#[cfg(test)]
-mod tests;

@@ -1,8 +1,12 @@
 //! The driver's decisions with time passed in: a scripted robot's bytes in,
 //! the host frames, samples and events out.
 
-use super::*;
-use horton_msgs::{LIMB_COUNT, SMA_COUNT};
+use horton_config::AngleRule;
+use horton_driver_core::{Driver, Event, Link, Outbox, Publisher, Settings};
+use horton_msgs::{LIMB_COUNT, SMA_COUNT, SafeCommand};
+use horton_protocol::{
+    CommandFrame, Decoder, Hello, HostFrame, RobotFrame, SensorFrame, WireFrame,
+};
 
 const MS: u64 = 1_000_000;
 const SUPERVISOR: Publisher = Publisher {
