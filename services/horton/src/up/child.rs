@@ -126,6 +126,7 @@ impl Spawner for Children {
             )
         })?;
         let pid = child.id();
+        super::supervisor_pid::on_spawn(spec.name, &env.namespace, pid);
         self.children[index] = Some(child);
         Ok(pid)
     }

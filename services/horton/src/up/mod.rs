@@ -6,6 +6,7 @@ pub mod control;
 pub mod machine;
 pub mod state_file;
 pub mod status;
+pub mod supervisor_pid;
 
 use crate::build_siblings::{bin_dir, ensure_built};
 use child::{ChildEnv, Children};
