@@ -522,10 +522,12 @@ fn logger_sigkill_costs_no_control_period_and_the_gap_shows_in_the_log() {
     let (old_pid, t_kill) = signal_service(&ns, "logger", libc::SIGKILL);
     let new_pid = wait_restarted(&ns, "logger", old_pid);
     let t_restart = process_start_mono_ns(new_pid).expect("the new logger's start time");
+    // The run stops early (SIGINT) once the restarted logger has had the
+    // four seconds of recording judged below, and a second to spare.
     wait_truth_past(
         &log_dir,
-        t_kill + 4_000_000_000,
-        "ground truth four seconds past the kill",
+        t_restart.max(t_kill) + 5_000_000_000,
+        "ground truth five seconds past the logger's restart",
     );
     assert_eq!(restarts(&ns, "driver"), 0);
     assert_eq!(restarts(&ns, "supervisor"), 0);
