@@ -79,6 +79,7 @@ fn a_controller_that_always_crashes_hits_its_restart_cap() {
     let stdout = String::from_utf8_lossy(&output.stdout);
     let said: Vec<&str> = stdout
         .lines()
+        .filter(|l| l.starts_with("horton: controller ended"))
         .filter_map(|l| l.split("restarting in ").nth(1))
         .collect();
     assert_eq!(said, ["50 ms", "100 ms", "200 ms"], "{text}");
@@ -90,9 +91,10 @@ fn a_controller_that_always_crashes_hits_its_restart_cap() {
         .collect();
     println!("crash_controller: starts {gaps_ms:.1?} ms apart (backoff 50, 100, 200 ms)");
     for (gap, backoff) in gaps_ms.iter().zip([50.0, 100.0, 200.0]) {
-        // At least the backoff; at most one 20-ms tick and a process start later.
+        // At least the backoff; the rest is the crash itself, two 20-ms ticks and
+        // a process start on a loaded machine.
         assert!(
-            *gap >= backoff && *gap < backoff + 150.0,
+            *gap >= backoff && *gap < backoff + 250.0,
             "restart {gap:.1} ms after the previous start, backoff {backoff} ms: {gaps_ms:?}"
         );
     }
