@@ -34,6 +34,8 @@ pub const COLUMNS: usize = 2 + 2 * SMA_COUNT + LIMB_COUNT;
 /// The most a temperature read back from the file can differ from the
 /// simulated one: half the last printed decimal.
 pub const TEMP_ROUNDING_C: f64 = 0.5e-4;
+// The charter allows a safety test at most 0.005 C of CSV rounding.
+const _: () = assert!(TEMP_ROUNDING_C <= 0.005);
 
 // Decimals the writer prints. The reader requires exactly ANGLE_DECIMALS in
 // the last field: a row torn inside its last number would otherwise parse,
@@ -229,7 +231,6 @@ mod tests {
 
     #[test]
     fn the_stated_temperature_rounding_holds_and_is_within_the_charters_limit() {
-        assert!(TEMP_ROUNDING_C <= 0.005);
         assert_eq!(TEMP_ROUNDING_C, 0.5 * 10f64.powi(-(TEMP_DECIMALS as i32)));
         let mut worst: f64 = 0.0;
         for k in 0..20_000u64 {
