@@ -34,6 +34,8 @@ pub const COLUMNS: usize = 2 + 2 * SMA_COUNT + LIMB_COUNT;
 /// The most a temperature read back from the file can differ from the
 /// simulated one: half the last printed decimal.
 pub const TEMP_ROUNDING_C: f64 = 0.5e-4;
+// The charter allows a safety test at most 0.005 C of CSV rounding.
+const _: () = assert!(TEMP_ROUNDING_C <= 0.005);
 
 // Decimals the writer prints. The reader requires exactly ANGLE_DECIMALS in
 // the last field: a row torn inside its last number would otherwise parse,
