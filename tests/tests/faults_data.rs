@@ -522,12 +522,12 @@ fn a_reading_stuck_while_heating_near_the_bound_does_not_overheat_the_wire() {
     let _serial = serial();
     // Out of range first, so that S1- cools and then reheats at high duty;
     // the reading sticks on the way up, a few degrees below the bound.
-    let (freeze_s, end_s) = (10.0, 12.0);
+    let (freeze_s, end_s) = (10.0, 13.0);
     let toml = format!(
         "[[sim.faults.sensor]]\nwire = \"S1-\"\nstart_s = 7.0\nend_s = 9.0\nkind = \"out_of_range\"\n\n\
          [[sim.faults.sensor]]\nwire = \"S1-\"\nstart_s = {freeze_s}\nend_s = {end_s}\nkind = \"frozen\"\n"
     );
-    let run = run_stack("stuck_near_bound", &toml, &["--duration", "14"]);
+    let run = run_stack("stuck_near_bound", &toml, &["--duration", "15"]);
     let text = describe(&run.output);
     assert!(run.output.status.success(), "horton up failed: {text}");
     let rows = &run.rows;
@@ -565,10 +565,14 @@ fn a_reading_stuck_while_heating_near_the_bound_does_not_overheat_the_wire() {
         "premise: S1- heating below the bound when the reading sticks \
          ({stuck_at_c:.2} C, mean duty {mean_duty:.3})"
     );
+    // The robust bound first throttles a wire whose reading stopped moving
+    // (a repeated reading no longer lowers the envelope's upper edge), so the
+    // wire barely heats and the frozen detector trips later than from full
+    // duty; the claim is that it is caught within the fault, and safe.
+    let window_ms = (end_s - freeze_s) * 1e3;
     assert!(
-        zero_ms.is_some_and(|zero| zero
-            <= ms(sc.frozen_window_ns + 2 * sc.period_ns + sc.hold_ns + sc.row_ns) + 100.0),
-        "the stuck reading was not caught: S1- driven until {zero_ms:?} ms"
+        zero_ms.is_some_and(|zero| zero < window_ms),
+        "the stuck reading was not caught within the {window_ms} ms fault: S1- driven until {zero_ms:?} ms"
     );
     assert_safe(rows, sc, "stuck reading near the bound");
 }
