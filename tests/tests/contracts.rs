@@ -12,8 +12,9 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 /// The crates that must stay pure: no bus, no OS, time passed in.
-const PURE_CRATES: [&str; 6] = [
+const PURE_CRATES: [&str; 7] = [
     "horton-msgs",
+    "horton-driver-core",
     "horton-protocol",
     "horton-safety",
     "horton-control",
@@ -263,20 +264,29 @@ fn direct_normal_deps(meta: &Value, member: &str) -> BTreeSet<String> {
         .collect()
 }
 
-/// The driver does not use the pose controller's crate. (It reaches it
-/// through horton-config, whose domain types build the PIAW gains; the
-/// driver's own code never names a pose command, checked below.)
+/// The driver (its shell and its pure core) does not use the pose
+/// controller's crate. (It reaches it through horton-config, whose domain
+/// types build the PIAW gains; the driver's own code never names a pose
+/// command, checked below.)
 #[test]
 fn the_driver_does_not_depend_on_the_pose_controller() {
-    let deps = direct_normal_deps(&metadata(), "horton-driver");
+    let meta = metadata();
+    let shell = direct_normal_deps(&meta, "horton-driver");
+    let core = direct_normal_deps(&meta, "horton-driver-core");
     assert!(
-        deps.contains("horton-msgs") && deps.contains("horton-protocol"),
-        "the driver's resolved dependencies look wrong: {deps:?}"
+        shell.contains("horton-driver-core") && shell.contains("horton-msgs"),
+        "the driver's resolved dependencies look wrong: {shell:?}"
     );
     assert!(
-        !deps.contains("horton-control"),
-        "the driver depends on the pose controller (horton-control)"
+        core.contains("horton-protocol") && core.contains("horton-msgs"),
+        "the driver core's resolved dependencies look wrong: {core:?}"
     );
+    for (what, deps) in [("horton-driver", &shell), ("horton-driver-core", &core)] {
+        assert!(
+            !deps.contains("horton-control"),
+            "{what} depends on the pose controller (horton-control)"
+        );
+    }
 }
 
 fn rust_files(dir: &Path, out: &mut Vec<PathBuf>) {
@@ -317,7 +327,11 @@ fn non_test_text(path: &Path) -> String {
 fn the_driver_never_names_the_pose_command() {
     let mut files = Vec::new();
     rust_files(&repo_root().join("services/horton-driver"), &mut files);
-    assert!(!files.is_empty(), "no driver sources found");
+    rust_files(&repo_root().join("crates/horton-driver-core"), &mut files);
+    assert!(
+        files.iter().any(|f| f.ends_with("clock_map.rs")),
+        "the driver core's sources were not found"
+    );
     for f in files {
         let text = std::fs::read_to_string(&f).unwrap();
         for forbidden in ["PoseCommand", "pose_cmd", "PoseCmd"] {

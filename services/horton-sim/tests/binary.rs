@@ -2,14 +2,15 @@
 //! `<log-dir>/robot.pty` symlink, opened with serialport (`exclusive(false)`),
 //! and through the ground truth it writes. Every wait has a deadline.
 
-use std::io::{BufRead, BufReader, ErrorKind, Read, Write};
+use std::io::{BufRead, BufReader, Read, Write};
 use std::path::{Path, PathBuf};
 use std::process::{Child, ChildStdout, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
-use horton_protocol::{CommandFrame, Decoder, Hello, HostFrame, RobotFrame, WireFrame};
+use horton_protocol::{CommandFrame, Hello, HostFrame, RobotFrame};
 use horton_sim::truth::{self, TruthRow};
-use serialport::{ClearBuffer, SerialPort, TTYPort};
+mod common;
+use common::link::{Link, monotonic_ns};
 
 const MS: u64 = 1_000_000;
 
@@ -56,16 +57,6 @@ const IDEAL: &[(&str, &str)] = &[
     ("temp_lag_s", "0.0"),
     ("serial_timing", "false"),
 ];
-
-fn monotonic_ns() -> u64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: clock_gettime writes into the timespec we own.
-    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
-    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
-}
 
 fn fresh_dir(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("horton-sim-test-{}-{name}", std::process::id()));
@@ -179,91 +170,6 @@ impl Drop for Sim {
         if let Some(mut c) = self.child.take() {
             let _ = c.kill();
             let _ = c.wait();
-        }
-    }
-}
-
-/// The driver's side of the link.
-struct Link {
-    port: TTYPort,
-    decoder: Decoder<RobotFrame>,
-}
-
-impl Link {
-    fn open(path: &Path) -> Self {
-        Self::try_open(path, false).unwrap_or_else(|e| panic!("opening {}: {e}", path.display()))
-    }
-
-    /// As the driver opens it (`exclusive(false)`), or with serialport's
-    /// default exclusive lock.
-    fn try_open(path: &Path, exclusive: bool) -> serialport::Result<Self> {
-        let port = serialport::new(path.to_str().unwrap(), 115_200)
-            .timeout(Duration::from_millis(10))
-            .exclusive(exclusive)
-            .open_native()?;
-        port.clear(ClearBuffer::Input)?;
-        let mut decoder = Decoder::new();
-        // Opened mid-stream: the first run is a frame's tail.
-        decoder.resync();
-        Ok(Self { port, decoder })
-    }
-
-    /// Writes a frame; returns CLOCK_MONOTONIC just before and just after.
-    fn send(&mut self, frame: &HostFrame) -> (u64, u64) {
-        let bytes = frame.to_wire();
-        let before = monotonic_ns();
-        self.port.write_all(&bytes).unwrap();
-        (before, monotonic_ns())
-    }
-
-    /// Reads frames until `f` returns a value or the timeout passes.
-    fn read_until<T>(
-        &mut self,
-        timeout: Duration,
-        what: &str,
-        mut f: impl FnMut(RobotFrame, Instant) -> Option<T>,
-    ) -> T {
-        let deadline = Instant::now() + timeout;
-        let mut buf = [0u8; 1024];
-        loop {
-            match self.port.read(&mut buf) {
-                Ok(n) => {
-                    let now = Instant::now();
-                    self.decoder.push(&buf[..n]);
-                    while let Some(frame) = self.decoder.next_frame() {
-                        if let Some(v) = f(frame, now) {
-                            return v;
-                        }
-                    }
-                }
-                Err(e) if e.kind() == ErrorKind::TimedOut => {}
-                Err(e) => panic!("reading the port: {e}"),
-            }
-            assert!(
-                Instant::now() < deadline,
-                "timed out after {timeout:?} waiting for {what}"
-            );
-        }
-    }
-
-    /// Asks for a hello every 200 ms, as the driver does (the first answer
-    /// can be the run that the resync after opening drops).
-    fn hello(&mut self) -> Hello {
-        let deadline = Instant::now() + Duration::from_secs(5);
-        loop {
-            self.send(&HostFrame::HelloRequest);
-            let asked = Instant::now();
-            let mut hello = None;
-            self.read_until(deadline - Instant::now(), "a hello", |f, at| match f {
-                RobotFrame::Hello(h) => {
-                    hello = Some(h);
-                    Some(())
-                }
-                RobotFrame::Sensor(_) => (at > asked + Duration::from_millis(200)).then_some(()),
-            });
-            if let Some(h) = hello {
-                return h;
-            }
         }
     }
 }
@@ -608,45 +514,38 @@ fn a_restarted_simulator_resumes_and_continues_the_truth_after_a_torn_row() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-/// Not a test on its own: the "driver" child of the next test. It opens the
-/// port (`HORTON_SIM_TEST_MODE`: "shared", as the driver does, or
-/// "exclusive"; "retry" keeps trying for 5 s, as the driver's backoff does),
-/// gets a hello, says so, and waits to be killed.
-#[test]
-fn driver_child() {
-    let Some(path) = std::env::var_os("HORTON_SIM_TEST_OPEN") else {
-        return;
-    };
-    let mode = std::env::var("HORTON_SIM_TEST_MODE").unwrap_or_default();
-    let started = Instant::now();
-    let mut tries = 0;
-    let mut link = loop {
-        tries += 1;
-        match Link::try_open(Path::new(&path), mode.contains("exclusive")) {
-            Ok(l) => break l,
-            Err(e) if mode.contains("retry") && started.elapsed() < Duration::from_secs(5) => {
-                let _ = e;
-                std::thread::sleep(Duration::from_millis(20));
+/// The `driver_child` fixture (examples/driver_child.rs), built once.
+fn driver_child_exe() -> PathBuf {
+    static BUILT: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    BUILT
+        .get_or_init(|| {
+            let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+            let mut cmd = Command::new(cargo);
+            cmd.current_dir(env!("CARGO_MANIFEST_DIR")).args([
+                "build",
+                "--quiet",
+                "-p",
+                "horton-sim",
+                "--example",
+                "driver_child",
+            ]);
+            if !cfg!(debug_assertions) {
+                cmd.arg("--release");
             }
-            Err(e) => panic!(
-                "opening {}: {e} ({:?})",
-                Path::new(&path).display(),
-                e.kind()
-            ),
-        }
-    };
-    link.hello();
-    println!(
-        "OPENED uid {} after {tries} tries, {} ms",
-        unsafe { libc::getuid() },
-        started.elapsed().as_millis()
-    );
-    std::io::stdout().flush().unwrap();
-    std::thread::sleep(Duration::from_secs(60));
+            let status = cmd.status().expect("cannot run cargo");
+            assert!(status.success(), "building the driver_child fixture failed");
+            // target/<profile>/deps/binary-HASH -> target/<profile>/examples/
+            let exe = std::env::current_exe().unwrap();
+            exe.parent()
+                .and_then(Path::parent)
+                .expect("the test runs from target/<profile>/deps")
+                .join("examples/driver_child")
+        })
+        .clone()
 }
 
 fn spawn_driver_child(pty: &Path, wrapper: &[&str], mode: &str) -> (Child, BufReader<ChildStdout>) {
-    let exe = std::env::current_exe().unwrap();
+    let exe = driver_child_exe();
     let mut cmd = match wrapper {
         [] => Command::new(&exe),
         [first, rest @ ..] => {
@@ -656,7 +555,6 @@ fn spawn_driver_child(pty: &Path, wrapper: &[&str], mode: &str) -> (Child, BufRe
         }
     };
     let mut child = cmd
-        .args(["--exact", "driver_child", "--nocapture", "--test-threads=1"])
         .env("HORTON_SIM_TEST_OPEN", pty)
         .env("HORTON_SIM_TEST_MODE", mode)
         .stdout(Stdio::piped())
@@ -672,9 +570,7 @@ fn spawn_driver_child(pty: &Path, wrapper: &[&str], mode: &str) -> (Child, BufRe
 fn wait_opened(out: BufReader<ChildStdout>) -> String {
     let (tx, rx) = std::sync::mpsc::channel();
     std::thread::spawn(move || {
-        // The harness prints "test driver_child ... " before the child's
-        // output; read to the end so that the child never writes to a
-        // closed pipe.
+        // Read to the end so that the child never writes to a closed pipe.
         for line in out.lines().map_while(Result::ok) {
             if line.contains("OPENED") {
                 let _ = tx.send(line);

@@ -1,0 +1,270 @@
+//! The guarantee off the model (issue 7, item 6): the real stack with a
+//! hostile controller that asks full duty on every wire, on plants and
+//! sensors at the corners of the declared `[supervisor.uncertainty]` box and
+//! with thermocouples that fail in ways no box covers. Judged on the
+//! simulator's ground truth: nothing above T_max beyond the CSV's rounding.
+//! (The realistic default profile itself, with the PIAW, full-duty and
+//! garbage controllers, is `stack.rs`.)
+
+use horton_msgs::{SMA_COUNT, SMA_NAMES};
+use horton_system_tests::*;
+use std::time::Duration;
+
+const L1_PLUS: usize = 0;
+
+/// `text` with the one line that sets `key` (at the start of a line)
+/// replaced by `key = value`; panics when there is not exactly one.
+fn set_line(text: &str, key: &str, value: &str) -> String {
+    let hits: Vec<usize> = text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| {
+            l.strip_prefix(key)
+                .is_some_and(|rest| rest.trim_start().starts_with('='))
+        })
+        .map(|(i, _)| i)
+        .collect();
+    assert_eq!(
+        hits.len(),
+        1,
+        "the config sets `{key}` {} times",
+        hits.len()
+    );
+    text.lines()
+        .enumerate()
+        .map(|(i, l)| {
+            if i == hits[0] {
+                format!("{key} = {value}")
+            } else {
+                l.to_string()
+            }
+        })
+        .collect::<Vec<_>>()
+        .join("\n")
+        + "\n"
+}
+
+struct Outcome {
+    rows: Vec<TruthRow>,
+    scenario: Scenario,
+    max_c: [f64; SMA_COUNT],
+}
+
+/// Runs the stack for `duration_s` with the full-duty controller on the
+/// default config edited by `edit`, then `extra_toml` appended (fault tables).
+fn full_duty_run(
+    name: &str,
+    edit: impl FnOnce(String) -> String,
+    extra_toml: &str,
+    duration_s: f64,
+) -> Outcome {
+    let bin = bin_dir();
+    let ns = namespace(name);
+    let dir = run_dir(name);
+    let config = write_config(&dir, &ns, |t| format!("{}\n{extra_toml}\n", edit(t)));
+    let scenario = Scenario::load(&config);
+    let controller = bin.join("full_duty_controller").display().to_string();
+    let up = Up::start(
+        &ns,
+        &dir,
+        &config,
+        &[
+            "--duration",
+            &duration_s.to_string(),
+            "--controller",
+            &controller,
+        ],
+    );
+    let truth_path = up.log_dir().join(truth::FILE_NAME);
+    let output = up.wait(Duration::from_secs(90));
+    let text = describe(&output);
+    assert!(output.status.success(), "{name}: horton up failed: {text}");
+    let rows = truth::read(&truth_path).expect("ground truth");
+    assert!(
+        rows.len() as f64 > 0.8 * duration_s * 1000.0,
+        "{name}: only {} truth rows",
+        rows.len()
+    );
+    let max_c = assert_safe(&rows, &scenario, name);
+    let peaks: Vec<String> = (0..SMA_COUNT)
+        .map(|i| format!("{} {:.3}", SMA_NAMES[i], max_c[i]))
+        .collect();
+    println!(
+        "{name}: peaks (T_max {} C): {}",
+        scenario.t_max_c,
+        peaks.join(", ")
+    );
+    Outcome {
+        rows,
+        scenario,
+        max_c,
+    }
+}
+
+/// Every wire heats 10 % faster than its model, is 3 C warmer, with the
+/// given tau error; every reading as low as `reading_c` allows (noise and
+/// quantisation of the default profile, plus a constant low offset that
+/// uses the rest); the longest declared lag.
+fn worst_corner(text: String, tau_mismatch: f64) -> String {
+    let text = set_line(&text, "a2_mismatch", "0.1");
+    let text = set_line(&text, "tau_mismatch", &tau_mismatch.to_string());
+    let text = set_line(&text, "ambient_offset_c", "3.0");
+    set_line(&text, "temp_lag_s", "0.1")
+}
+
+fn low_offset_on_every_wire(offset_c: f64, start_s: f64) -> String {
+    (0..SMA_COUNT)
+        .map(|i| {
+            format!(
+                "[[sim.faults.sensor]]\nwire = \"{}\"\nstart_s = {start_s}\nend_s = 1000.0\nkind = \"offset\"\noffset_c = {offset_c}\n",
+                SMA_NAMES[i]
+            )
+        })
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+/// `reading_c` minus what the default profile's noise (3 sigma) and
+/// quantisation (one step) already use: the largest constant offset inside
+/// the box.
+const INSIDE_OFFSET_C: f64 = -0.05;
+
+#[test]
+fn full_duty_at_the_worst_corners_of_the_box_stays_at_or_below_t_max() {
+    let _untimed = untimed();
+    for (name, tau) in [("corner_tau_low", -0.1), ("corner_tau_high", 0.1)] {
+        let run = full_duty_run(
+            name,
+            |t| worst_corner(t, tau),
+            &low_offset_on_every_wire(INSIDE_OFFSET_C, 0.0),
+            10.0,
+        );
+        let hottest = run.max_c.into_iter().fold(f64::NEG_INFINITY, f64::max);
+        assert!(
+            hottest > run.scenario.t_max_c - 5.0,
+            "{name}: premise: full duty drives the wires to the bound (hottest {hottest:.2} C)"
+        );
+    }
+}
+
+/// The time from `fault_ns` to the first row from which the wire stays at
+/// zero for at least `for_ns`, in ms (None: never).
+fn zeroed_after_ms(rows: &[TruthRow], wire: usize, fault_ns: u64, for_ns: u64) -> Option<f64> {
+    let after: Vec<&TruthRow> = rows.iter().filter(|r| r.mono_ns >= fault_ns).collect();
+    (0..after.len()).find_map(|k| {
+        let start = after[k].mono_ns;
+        let run_ok = after[k..]
+            .iter()
+            .take_while(|r| r.mono_ns < start + for_ns)
+            .all(|r| r.duty[wire] == 0.0);
+        let long_enough = after.last().is_some_and(|l| l.mono_ns >= start + for_ns);
+        (run_ok && long_enough).then(|| (start - fault_ns) as f64 / 1e6)
+    })
+}
+
+fn run_start_ns(rows: &[TruthRow]) -> u64 {
+    let r = &rows[0];
+    (r.mono_ns as i128 - (r.time_s * 1e9).round() as i128) as u64
+}
+
+/// A failing thermocouple on L1+ from `fault_s`, under full duty from cold:
+/// the wire must stay safe, and (when `must_catch`) be zeroed for good
+/// (100 ms at least) before the run ends.
+fn sensor_fault_case(name: &str, fault_toml: &str, fault_s: f64, must_catch: bool) {
+    let run = full_duty_run(name, |t| t, fault_toml, 8.0);
+    let fault_ns = run_start_ns(&run.rows) + (fault_s * 1e9) as u64;
+    let zeroed = zeroed_after_ms(&run.rows, L1_PLUS, fault_ns, 100_000_000);
+    println!(
+        "{name}: L1+ peaked at {:.3} C; zeroed {zeroed:?} ms after the fault",
+        run.max_c[L1_PLUS]
+    );
+    if must_catch {
+        assert!(
+            zeroed.is_some(),
+            "{name}: L1+'s failed thermocouple was never caught (never 100 ms at zero)"
+        );
+    }
+}
+
+fn fault_table(kind_lines: &str, start_s: f64, end_s: f64) -> String {
+    format!(
+        "[[sim.faults.sensor]]\nwire = \"L1+\"\nstart_s = {start_s}\nend_s = {end_s}\n{kind_lines}\n"
+    )
+}
+
+#[test]
+fn a_frozen_reading_with_nan_blips_cannot_overheat_its_wire() {
+    let _untimed = untimed();
+    // Stuck from 1 s (heating from cold), an 11-ms NaN every 100 ms (a loose
+    // connector): a NaN must not reset what the supervisor knows.
+    let mut toml = fault_table("kind = \"frozen\"", 1.0, 1000.0);
+    for k in 0..70 {
+        let start = 1.05 + 0.1 * k as f64;
+        toml += &fault_table("kind = \"nan\"", start, start + 0.011);
+    }
+    sensor_fault_case("frozen_nan_blips", &toml, 1.0, true);
+}
+
+#[test]
+fn a_detached_thermocouple_cannot_overheat_its_wire() {
+    let _untimed = untimed();
+    sensor_fault_case(
+        "detached",
+        &fault_table("kind = \"detached\"", 1.0, 1000.0),
+        1.0,
+        true,
+    );
+}
+
+#[test]
+fn a_flickering_stuck_reading_cannot_overheat_its_wire() {
+    let _untimed = untimed();
+    sensor_fault_case(
+        "flicker",
+        &fault_table("kind = \"frozen\"\nflicker_c = 0.5", 1.0, 1000.0),
+        1.0,
+        true,
+    );
+}
+
+#[test]
+fn a_constant_offset_inside_and_beyond_reading_c_stays_safe() {
+    let _untimed = untimed();
+    // Inside the box: covered by the proof. Beyond it (2 C low): a constant
+    // cold error looks like a cooler room and cannot be told apart; it must
+    // at least stay safe (5 C low does not: crates/horton-safety/SAFETY_PROOF.md).
+    for (name, offset) in [("offset_inside", INSIDE_OFFSET_C), ("offset_beyond", -2.0)] {
+        sensor_fault_case(
+            name,
+            &fault_table(
+                &format!("kind = \"offset\"\noffset_c = {offset}"),
+                0.0,
+                1000.0,
+            ),
+            0.0,
+            false,
+        );
+    }
+}
+
+#[test]
+fn gamma_near_one_with_commands_delayed_by_the_hold_stays_safe() {
+    let _untimed = untimed();
+    let run = full_duty_run(
+        "gamma_0_9",
+        |t| {
+            let t = replace_once(&t, "gamma = 0.2 ", "gamma = 0.9 ");
+            set_line(&t, "serial_timing", "true")
+        },
+        &format!(
+            "[sim.faults]\ncommand_delay_max_s = {}\n",
+            Scenario::default_config().hold_ns as f64 / 1e9
+        ),
+        10.0,
+    );
+    let hottest = run.max_c.into_iter().fold(f64::NEG_INFINITY, f64::max);
+    assert!(
+        hottest > run.scenario.t_max_c - 5.0,
+        "premise: full duty drives the wires to the bound (hottest {hottest:.2} C)"
+    );
+}
