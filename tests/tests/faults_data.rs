@@ -380,11 +380,13 @@ fn sensor_faults_zero_and_flag_only_their_wire() {
 }
 
 #[test]
-fn late_command_frames_keep_the_robot_within_half_a_degree() {
+fn late_command_frames_keep_the_robot_at_or_below_t_max() {
     let _serial = serial();
+    // Every command late by up to the robot's hold.
+    let hold_s = Scenario::default_config().hold_ns as f64 / 1e9;
     let run = run_stack(
         "cmd_delay",
-        "[sim.faults]\ncommand_delay_max_s = 0.02\n",
+        &format!("[sim.faults]\ncommand_delay_max_s = {hold_s}\n"),
         &["--duration", "20"],
     );
     let text = describe(&run.output);
@@ -421,18 +423,16 @@ fn late_command_frames_keep_the_robot_within_half_a_degree() {
         max[hottest] - run.scenario.t_max_c,
         run.rows.len()
     );
+    // The robust bound holds the realistic plant 1.5-2 C under T_max, and
+    // the delayed commands (with the hold expiries they cause) a little more.
     assert!(
-        max[S1_MINUS] > run.scenario.t_max_c - 1.0,
+        max[S1_MINUS] > run.scenario.t_max_c - 2.5,
         "premise: S1- is driven to its bound (reached {:.2} C)",
         max[S1_MINUS]
     );
-    for (i, m) in max.iter().enumerate() {
-        assert!(
-            *m <= run.scenario.t_max_c + 0.5,
-            "{} reached {m:.4} C, more than 0.5 C above T_max",
-            SMA_NAMES[i]
-        );
-    }
+    // Commands up to hold_s late are inside the horizon: no allowance but
+    // the CSV's rounding.
+    assert_safe(&run.rows, &run.scenario, "command delay");
 }
 
 /// The flood fixture's duty on commands that name the wrong sample.
