@@ -45,6 +45,7 @@ fn set_line(text: &str, key: &str, value: &str) -> String {
 }
 
 struct Outcome {
+    log_dir: std::path::PathBuf,
     rows: Vec<TruthRow>,
     scenario: Scenario,
     max_c: [f64; SMA_COUNT],
@@ -75,7 +76,8 @@ fn full_duty_run(
             &controller,
         ],
     );
-    let truth_path = up.log_dir().join(truth::FILE_NAME);
+    let log_dir = up.log_dir();
+    let truth_path = log_dir.join(truth::FILE_NAME);
     let output = up.wait(Duration::from_secs(90));
     let text = describe(&output);
     assert!(output.status.success(), "{name}: horton up failed: {text}");
@@ -95,6 +97,7 @@ fn full_duty_run(
         peaks.join(", ")
     );
     Outcome {
+        log_dir,
         rows,
         scenario,
         max_c,
@@ -266,5 +269,62 @@ fn gamma_near_one_with_commands_delayed_by_the_hold_stays_safe() {
     assert!(
         hottest > run.scenario.t_max_c - 5.0,
         "premise: full duty drives the wires to the bound (hottest {hottest:.2} C)"
+    );
+}
+
+#[test]
+fn frames_held_back_and_delivered_at_once_are_stale_on_the_robots_clock_and_get_zeros() {
+    let _untimed = untimed();
+    let name = "held_back";
+    // A USB buffer that stalls for 100 ms at 4 s, then lets ten frames through at once.
+    let run = full_duty_run(
+        name,
+        |t| t,
+        "[[sim.faults.hold_back]]\nstart_s = 4.0\nend_s = 4.1\n",
+        7.0,
+    );
+    let (log_dir, scenario) = (&run.log_dir, &run.scenario);
+    let log = LogData::of_run(log_dir);
+    let age_max_ns = scenario.sensor_age_max_ns;
+    // The held-back samples: recorded long after the arrival their robot
+    // clock says they had (the driver stamps the estimate, not its decode time).
+    let stale: Vec<&horton_msgs::SensorSample> = log
+        .samples
+        .iter()
+        .filter_map(|(recv_ns, s)| match s {
+            horton_log::Sample::Sensor(s) if recv_ns.saturating_sub(s.stamp_ns) > age_max_ns => {
+                Some(s)
+            }
+            _ => None,
+        })
+        .collect();
+    println!("{name}: {} samples stale on arrival", stale.len());
+    assert!(
+        stale.len() >= 5,
+        "premise: the held-back frames reach the host stale ({} found)",
+        stale.len()
+    );
+    let mut answered = 0;
+    for s in &stale {
+        for c in log
+            .safe_cmds()
+            .filter(|c| c.sensor_seq == s.seq && c.stamp_ns >= s.stamp_ns)
+        {
+            answered += 1;
+            assert!(
+                c.duty.iter().all(|&u| u == 0.0) && c.faults & horton_msgs::FAULT_SENSOR_STALE != 0,
+                "{name}: sample {} ({} ms old on the robot's clock) was answered with {:?}, faults {:#x}",
+                s.seq,
+                (c.stamp_ns - s.stamp_ns) as f64 / 1e6,
+                c.duty,
+                c.faults
+            );
+        }
+    }
+    println!("{name}: {answered} answers to stale samples, all zeros flagged stale");
+    assert!(
+        answered * 2 >= stale.len(),
+        "{name}: only {answered} answers recorded for {} stale samples",
+        stale.len()
     );
 }

@@ -482,6 +482,18 @@ pub struct SimFaultsConfig {
     /// Scripted thermocouple faults.
     #[serde(default)]
     pub sensor: Vec<SensorFaultConfig>,
+    /// Windows in which the robot's frames are held back on the way to the
+    /// host (a USB buffer that stalls) and then delivered all at once.
+    #[serde(default)]
+    pub hold_back: Vec<HoldBackConfig>,
+}
+
+/// One window of `[[sim.faults.hold_back]]`, in run time.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct HoldBackConfig {
+    pub start_s: f64,
+    pub end_s: f64,
 }
 
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]

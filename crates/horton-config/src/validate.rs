@@ -368,6 +368,20 @@ pub fn check(c: &Config, file: &Path) -> Result<(), ConfigError> {
         "sim.faults.command_delay_max_s",
         sim.faults.command_delay_max_s,
     )?;
+    for (k, w) in sim.faults.hold_back.iter().enumerate() {
+        non_negative(
+            file,
+            &format!("sim.faults.hold_back[{k}].start_s"),
+            w.start_s,
+        )?;
+        if w.end_s <= w.start_s {
+            return Err(key_error(
+                file,
+                format!("sim.faults.hold_back[{k}].end_s"),
+                "must be after start_s",
+            ));
+        }
+    }
     for (k, f) in sim.faults.sensor.iter().enumerate() {
         if Config::wire_index(&f.wire).is_none() {
             return Err(key_error(

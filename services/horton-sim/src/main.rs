@@ -191,14 +191,15 @@ fn run(cli: Cli) -> Result<(), Failure> {
     let c = robot.counters();
     println!(
         "horton-sim: stopped on {stop_reason} after {:.1} s: {} truth rows, {} sensor frames \
-         ({} skipped), {} hellos, {} commands applied, {} hold expiries",
+         ({} skipped), {} hellos, {} commands applied, {} hold expiries, {} frames held back",
         (end_ns - start_ns) as f64 * 1e-9,
         sim.truth.as_ref().map_or(0, |t| t.rows()),
         c.sensor_frames,
         c.sensor_frames_skipped,
         c.hellos_sent,
         c.commands_applied,
-        c.hold_expiries
+        c.hold_expiries,
+        c.frames_held_back
     );
     println!("horton-sim: {}", sim.stats(&robot).line());
     Ok(())

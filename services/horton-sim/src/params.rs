@@ -63,6 +63,9 @@ pub struct RobotSettings {
     pub bit_flip_rate: f64,
     pub garbage_rate: f64,
     pub command_delay_max_ns: u64,
+    /// `[[sim.faults.hold_back]]`: windows (run time, ns) in which frames to
+    /// the host are held back, then delivered at the window's end.
+    pub hold_back_ns: Vec<(u64, u64)>,
     pub seed: u64,
     pub sensor_faults: Vec<SensorFault>,
     pub out_of_range_c: f64,
@@ -113,6 +116,16 @@ impl RobotSettings {
             bit_flip_rate: f.bit_flip_rate,
             garbage_rate: f.garbage_rate,
             command_delay_max_ns: (f.command_delay_max_s * 1e9).round() as u64,
+            hold_back_ns: f
+                .hold_back
+                .iter()
+                .map(|w| {
+                    (
+                        (w.start_s * 1e9).round() as u64,
+                        (w.end_s * 1e9).round() as u64,
+                    )
+                })
+                .collect(),
             seed: config.sim.seed,
             sensor_faults: faults::sensor_faults(config),
             out_of_range_c: faults::out_of_range_value_c(

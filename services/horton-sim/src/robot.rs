@@ -70,6 +70,8 @@ pub struct RobotCounters {
     pub commands_applied: u64,
     /// Times the hold zeroed a non-zero duty.
     pub hold_expiries: u64,
+    /// Chunks to the host delayed by a `[[sim.faults.hold_back]]` window.
+    pub frames_held_back: u64,
 }
 
 #[derive(Debug)]
@@ -390,9 +392,28 @@ impl Robot {
 
     /// Queues the first `len` bytes of `self.frame`, ready at `t_ns`.
     fn queue_tx(&mut self, t_ns: u64, len: usize) {
-        let due = self.tx_serial.deliver_at(t_ns, len);
+        let on_time = self.tx_serial.deliver_at(t_ns, len);
+        let due = self.held_back(on_time);
         self.tx_pending.extend(&self.frame[..len]);
         self.tx_chunks.push_back((due, len));
+    }
+
+    /// A delivery falling due inside a hold-back window waits for its end
+    /// (order is kept: every later chunk is due later still).
+    fn held_back(&mut self, due_ns: u64) -> u64 {
+        let run_ns = due_ns.saturating_sub(self.settings.run_start_ns);
+        match self
+            .settings
+            .hold_back_ns
+            .iter()
+            .find(|&&(start, end)| (start..end).contains(&run_ns))
+        {
+            Some(&(_, end)) => {
+                self.counters.frames_held_back += 1;
+                self.settings.run_start_ns + end
+            }
+            None => due_ns,
+        }
     }
 
     /// Moves every chunk that has reached the host by `t_ns` to `out`.

@@ -834,3 +834,45 @@ fn the_default_profile_reads_on_a_quarter_degree_grid_behind_the_lagged_bead() {
     // Heating at full duty, the 0.1 s lag reads several degrees behind.
     assert!(worst_below_truth > 3.0, "{worst_below_truth}");
 }
+
+#[test]
+fn held_back_frames_arrive_together_at_the_window_end_with_their_own_clock() {
+    let mut s = settings();
+    // Run time 1.0 s is START; hold back 1.1 s to 1.2 s.
+    s.hold_back_ns = vec![(1_100 * MS, 1_200 * MS)];
+    let mut r = robot_with(s);
+    let mut out = Outbox::default();
+    let mut arrivals: Vec<(u64, SensorFrame)> = Vec::new();
+    let mut t = START;
+    while t < START + 300 * MS {
+        t += MS;
+        r.advance_to(t, &mut out);
+        arrivals.extend(sensors(&out.tx).into_iter().map(|f| (t, f)));
+        out.tx.clear();
+    }
+    let window_end = START + 200 * MS;
+    let burst: Vec<&(u64, SensorFrame)> = arrivals
+        .iter()
+        .filter(|(at, _)| *at == window_end)
+        .collect();
+    // Ten frames measured in the 100-ms window, delivered in one go.
+    assert!(
+        (9..=11).contains(&burst.len()),
+        "{} frames at the window's end",
+        burst.len()
+    );
+    // Nothing reaches the host inside the window.
+    assert!(
+        !arrivals
+            .iter()
+            .any(|(at, _)| *at > START + 100 * MS && *at < window_end),
+        "a frame got through the hold-back"
+    );
+    // Each carries its measurement time: the oldest ~100 ms before it arrived.
+    let oldest = burst.iter().map(|(_, f)| f.mcu_time_us).min().unwrap();
+    let newest = burst.iter().map(|(_, f)| f.mcu_time_us).max().unwrap();
+    assert!(newest - oldest >= 80_000, "{oldest} .. {newest} us");
+    // Order kept: robot sequence numbers rise along the arrivals.
+    assert!(arrivals.windows(2).all(|w| w[0].1.seq < w[1].1.seq));
+    assert!(r.counters().frames_held_back >= 9);
+}
