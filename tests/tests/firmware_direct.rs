@@ -89,7 +89,13 @@ impl Hil {
     fn start(name: &str, elf: &Path, secs: f64) -> Hil {
         bin_dir();
         let dir = run_dir(name);
-        let config = write_config(&dir, &namespace(name), |t| t);
+        // The firmware's own checks (backstop, watchdogs) are judged against
+        // a thermocouple that follows its wire: the default profile's 0.1 s
+        // lag would add lag x heating rate to every trip, which is the
+        // sensor's doing, not the firmware's.
+        let config = write_config(&dir, &namespace(name), |t| {
+            replace_once(&t, "temp_lag_s = 0.1", "temp_lag_s = 0.0")
+        });
         let log_dir = dir.join("run");
         std::fs::create_dir_all(&log_dir).unwrap();
         let log = std::fs::File::create(log_dir.join("hil.log")).unwrap();

@@ -510,7 +510,10 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
         // 7. What the firmware says about itself.
         let now = monotonic_ns();
         let s = FirmwareStats::parse(&mcu.read(stats_sym.0, FirmwareStats::SIZE));
-        if s.boots != stats.boots && stats.boots != 0 {
+        // Right after a reset the C runtime has zeroed the stats and main()
+        // has not yet written this boot's count and cause: wait for them.
+        let written = s.boots != 0 || stats.boots == 0;
+        if written && s.boots != stats.boots && stats.boots != 0 {
             println!(
                 "horton-hil: the firmware rebooted at MCU t = {:.3} s: boot {}, MCUSR {:#04x}{}",
                 slice_end_ns as f64 * 1e-9,
@@ -537,7 +540,9 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
                 s.backstop_trips
             );
         }
-        stats = s;
+        if written {
+            stats = s;
+        }
         match link.update(now, host_decoder.stats().frames_ok) {
             Some(LinkChange::Connected) => println!("horton-hil: driver connected"),
             Some(LinkChange::Lost) => {
