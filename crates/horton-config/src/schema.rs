@@ -352,6 +352,25 @@ pub struct SimConfig {
     pub faults: SimFaultsConfig,
 }
 
+impl SimConfig {
+    /// The ideal robot: the plant is the supervisor's model and the
+    /// thermocouples are exact (no mismatch, noise, quantisation or lag);
+    /// the link's timing is left as configured. For tests that make a
+    /// point about something else.
+    pub fn make_ideal(&mut self) {
+        for k in [
+            &mut self.a2_mismatch,
+            &mut self.tau_mismatch,
+            &mut self.ambient_offset_c,
+            &mut self.temp_noise_c,
+            &mut self.temp_quant_c,
+            &mut self.temp_lag_s,
+        ] {
+            *k = PerWire::All(0.0);
+        }
+    }
+}
+
 fn default_sim_step_s() -> f64 {
     0.001
 }

@@ -14,6 +14,11 @@ mod feed;
 #[cfg(simavr)]
 mod mcu;
 #[cfg(simavr)]
+// The robot's end of the link, the same pseudo-terminal as horton-sim's
+// (that module belongs to the simulator's binary, so it is included here by
+// path rather than copied); the harness does not use its poll-based wait.
+#[allow(dead_code)]
+#[path = "../../horton-sim/src/shell/pty.rs"]
 mod pty;
 #[cfg(simavr)]
 mod run;

@@ -224,16 +224,7 @@ mod tests {
     /// The default config with an exact plant and perfect sensors.
     fn ideal_config() -> Config {
         let mut c = default_config();
-        for k in [
-            &mut c.sim.a2_mismatch,
-            &mut c.sim.tau_mismatch,
-            &mut c.sim.ambient_offset_c,
-            &mut c.sim.temp_noise_c,
-            &mut c.sim.temp_quant_c,
-            &mut c.sim.temp_lag_s,
-        ] {
-            *k = PerWire::All(0.0);
-        }
+        c.sim.make_ideal();
         c
     }
 

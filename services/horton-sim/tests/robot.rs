@@ -32,16 +32,7 @@ fn default_config() -> Config {
 /// sensors are perfect, the link is instant.
 fn config() -> Config {
     let mut c = default_config();
-    for k in [
-        &mut c.sim.a2_mismatch,
-        &mut c.sim.tau_mismatch,
-        &mut c.sim.ambient_offset_c,
-        &mut c.sim.temp_noise_c,
-        &mut c.sim.temp_quant_c,
-        &mut c.sim.temp_lag_s,
-    ] {
-        *k = PerWire::All(0.0);
-    }
+    c.sim.make_ideal();
     c.sim.serial_timing = false;
     c.sim.usb_latency_max_s = 0.0;
     c
