@@ -42,3 +42,13 @@ estop:
 hil *ARGS:
     make -C firmware
     cargo run --release -p horton -- up --config config/simavr.toml {{ARGS}}
+
+# The paper's balancing-and-push test (130 s, the push on L3 from 40 to 77 s), then its
+# Fig. 4 (fig4.png) and paper.md (the paper's outcomes beside this run's) in runs/paper-<time>/.
+paper:
+    #!/usr/bin/env bash
+    set -euo pipefail
+    dir="runs/paper-$(date -u +%Y%m%dT%H%M%SZ)"
+    cargo run --release -p horton -- up --lockstep --duration 130 --log-dir "$dir"
+    cargo run --release -q -p horton -- plot "$dir/horton.hlog" --out "$dir/fig4.png"
+    cargo run --release -q -p horton -- paper "$dir"

@@ -3,6 +3,7 @@
 #   make flash PORT=/dev/ttyACM0  upload with avrdude (the Mega's stk500v2 bootloader)
 #   make test                     the host tests (codec against PROTOCOL.md's vectors)
 #   make HOLD_MS=30 PERIOD_MS=5   other settings (they must match the host's config)
+#   make bound_eval               the onboard bound built for the host (tests/tests/firmware_bound.rs)
 #   make variant NAME=hang CFLAGS_EXTRA=-DTEST_HANG_ON_SEQ=0xDEAD
 #                                 a test build into build/hang/horton.elf
 
@@ -32,7 +33,7 @@ endif
 CFLAGS := -mmcu=$(MCU) -Os -std=gnu99 -Wall -Wextra -Werror -ffunction-sections \
           -fdata-sections $(SETTINGS) $(CFLAGS_EXTRA)
 LDFLAGS := -mmcu=$(MCU) -Wl,--gc-sections
-SRC := src/main.c src/protocol.c src/backstop.c src/pwm.c src/tick.c src/uart.c \
+SRC := src/main.c src/protocol.c src/onboard.c src/backstop.c src/pwm.c src/tick.c src/uart.c \
        src/max31855.c src/angle_adc.c
 BUILD ?= build
 OBJ := $(patsubst src/%.c,$(BUILD)/%.o,$(SRC))
@@ -64,10 +65,18 @@ flash: horton.hex
 	@test -e $(PORT) || { echo "$(PORT): no such port (is the Mega plugged in? make flash PORT=...)"; exit 1; }
 	avrdude -p $(MCU) -c wiring -P $(PORT) -b 115200 -D -U flash:w:horton.hex:i
 
-build/host/codec_test: test/codec_test.c src/protocol.c src/backstop.c src/max31855.c src/*.h
+build/host/codec_test: test/codec_test.c src/protocol.c src/onboard.c src/backstop.c src/max31855.c src/*.h
 	mkdir -p build/host
 	$(HOSTCC) -std=c99 -Wall -Wextra -Werror -Isrc -o $@ test/codec_test.c src/protocol.c \
-	    src/backstop.c src/max31855.c -lm
+	    src/onboard.c src/backstop.c src/max31855.c -lm
+
+# The onboard bound on the host, for tests/tests/firmware_bound.rs (same source file).
+build/host/bound_eval: test/bound_eval.c src/protocol.c src/onboard.c src/*.h
+	mkdir -p build/host
+	$(HOSTCC) -std=c99 -Wall -Wextra -Werror -Isrc -o $@ test/bound_eval.c src/protocol.c \
+	    src/onboard.c -lm
+
+bound_eval: build/host/bound_eval
 
 test: build/host/codec_test
 	./build/host/codec_test ../crates/horton-protocol/PROTOCOL.md
@@ -75,4 +84,4 @@ test: build/host/codec_test
 clean:
 	rm -rf build horton.elf horton.hex
 
-.PHONY: all flash test clean variant
+.PHONY: all flash test clean variant bound_eval

@@ -31,6 +31,12 @@
 #ifndef BACKSTOP_RELEASE_C
 #define BACKSTOP_RELEASE_C T_MAX_C
 #endif
+/* 1: the onboard bound (onboard.c) caps every duty and nothing is driven
+ * without a model frame. 0 is a test build only (the backstop shown on its
+ * own): every duty as commanded, no model needed. */
+#ifndef ONBOARD_BOUND
+#define ONBOARD_BOUND 1
+#endif
 /* Test build only: the main loop hangs (interrupts on) when a command with
  * this seq arrives, to show the AVR watchdog resetting it. 0 = never. */
 #ifndef TEST_HANG_ON_SEQ

@@ -1,13 +1,18 @@
 /* Horton firmware for the Arduino Mega 2560: the robot side of
- * crates/horton-protocol/PROTOCOL.md, version 1.
+ * crates/horton-protocol/PROTOCOL.md, version 2.
  *
  * Safety layers, outermost first:
  * 1. boot: every output low before anything else runs;
  * 2. the hold (tick.c): Timer 2's interrupt zeroes every output when no
  *    valid command came for HOLD_MS, whatever the main loop does;
- * 3. the backstop (backstop.c): a wire read above BACKSTOP_C is held at
+ * 3. the onboard bound (onboard.c): nothing is driven until a valid model
+ *    frame came; then every duty is capped with the bound computed from the
+ *    wire's own reading, right after it is read, and Timer 2's interrupt
+ *    zeroes every output when the caps rest on readings older than the
+ *    frame's horizon;
+ * 4. the backstop (backstop.c): a wire read above BACKSTOP_C is held at
  *    zero until it reads below BACKSTOP_RELEASE_C;
- * 4. the AVR watchdog resets a main loop that stops (about 64 ms). */
+ * 5. the AVR watchdog resets a main loop that stops (about 64 ms). */
 #include <avr/interrupt.h>
 #include <avr/io.h>
 #include <avr/wdt.h>
@@ -18,6 +23,7 @@
 #include "backstop.h"
 #include "config.h"
 #include "max31855.h"
+#include "onboard.h"
 #include "protocol.h"
 #include "pwm.h"
 #include "tick.h"
@@ -37,6 +43,10 @@ typedef struct __attribute__((packed)) {
     uint32_t sensor_frames;
     uint32_t frames_skipped; /* a period missed: the next is sent, not a burst */
     uint32_t tx_full;        /* a frame that did not fit the UART ring */
+    uint32_t model_frames;   /* valid model frames taken */
+    uint32_t model_held;     /* 1 while a valid model frame is held */
+    uint32_t bound_expiries; /* the caps outlived the horizon: all zeroed */
+    uint32_t caps_cut;       /* duties the onboard bound lowered */
 } horton_stats_t;
 
 horton_stats_t horton_stats;
@@ -56,8 +66,21 @@ void early_init(void) {
 }
 
 static horton_rx_t rx;
+static horton_rx_frame_t rx_frame;
 static backstop_t backstop;
 static uint32_t sensor_seq;
+/* The onboard bound: the model frame, each wire's cap from its newest
+ * reading, and the duties in force (never above the caps). */
+static horton_model_t model;
+static uint8_t model_held;
+static uint16_t cap_counts[SMA_COUNT];
+static uint16_t applied[SMA_COUNT];
+/* Each wire's latest reading (set as it is read), and the start of the
+ * latest complete pass: no reading in last_centi_c is older than that (a
+ * new model frame is applied to them at once). */
+static int16_t last_centi_c[SMA_COUNT];
+static uint32_t last_pass_ms;
+static uint8_t have_pass;
 
 static void send(uint8_t type, const void *payload, size_t n) {
     uint8_t wire[HORTON_WIRE_MAX];
@@ -76,31 +99,88 @@ static void backstop_led(void) {
     else PORTG &= (uint8_t)~(1 << PG5);
 }
 
+/* Each duty cut to its wire's cap. */
+static void cut_to_caps(uint16_t d[SMA_COUNT]) {
+    for (uint8_t i = 0; i < SMA_COUNT; i++) {
+        if (d[i] > cap_counts[i]) {
+            horton_stats.caps_cut++;
+            d[i] = cap_counts[i];
+        }
+    }
+}
+
 static void apply(horton_command_t *c) {
 #if TEST_HANG_ON_SEQ
     if (c->seq == (uint32_t)TEST_HANG_ON_SEQ) {
+        cut_to_caps(c->duty_counts);
         pwm_set(c->duty_counts); /* driven, then the loop hangs */
         tick_hold_refresh();
         for (;;) {
         }
     }
 #endif
+    cut_to_caps(c->duty_counts);
     backstop_apply(&backstop, c->duty_counts);
     ATOMIC_BLOCK(ATOMIC_RESTORESTATE) {
-        pwm_set(c->duty_counts);
+        /* Caps older than the horizon allow nothing. */
+        if (!tick_bound_fresh()) memset(c->duty_counts, 0, sizeof c->duty_counts);
+        memcpy(applied, c->duty_counts, sizeof applied);
+        pwm_set(applied);
         tick_hold_refresh();
     }
     horton_stats.commands++;
+}
+
+/* A new model replaces the old at once: the caps from the latest pass's
+ * readings, as old as that pass (the interrupt zeroes everything if it is
+ * past the horizon); without a pass yet, every cap 0. */
+static void take_model(const horton_model_t *m) {
+    model = *m;
+    uint32_t age_ms = tick_millis() - last_pass_ms;
+    ATOMIC_BLOCK(ATOMIC_RESTORESTATE) {
+        if (!tick_outputs_live()) memset(applied, 0, sizeof applied);
+        for (uint8_t i = 0; i < SMA_COUNT; i++) {
+            cap_counts[i] = have_pass ? horton_cap_counts(&model.wires[i], last_centi_c[i]) : 0;
+            if (applied[i] > cap_counts[i]) applied[i] = cap_counts[i];
+        }
+        pwm_set(applied);
+        model_held = 1;
+        tick_bound_start(model.horizon_ms);
+        if (have_pass) tick_bound_refresh(age_ms > 0xFFFF ? 0xFFFF : (uint16_t)age_ms);
+    }
+    horton_stats.model_frames++;
+    horton_stats.model_held = 1;
+}
+
+/* Wire i's cap from its reading just taken; the duty in force comes down
+ * to it at once (never up: only a command raises a duty). */
+static void cap_wire(uint8_t i, int16_t centi_c) {
+#if ONBOARD_BOUND
+    uint16_t cap = model_held ? horton_cap_counts(&model.wires[i], centi_c) : 0;
+#else
+    (void)centi_c;
+    uint16_t cap = HORTON_DUTY_FULL; /* test build: only the backstop */
+#endif
+    ATOMIC_BLOCK(ATOMIC_RESTORESTATE) {
+        cap_counts[i] = cap;
+        /* The hold or the horizon zeroed the pins: what applied says is gone. */
+        if (!tick_outputs_live()) memset(applied, 0, sizeof applied);
+        if (applied[i] > cap) {
+            applied[i] = cap;
+            horton_stats.caps_cut++;
+            pwm_set(applied);
+        }
+    }
 }
 
 /* Decodes what the UART received; called often, also while sampling, so a
  * command's hold starts within ~0.15 ms of its delimiter. */
 static void serve_rx(void) {
     int16_t b;
-    horton_command_t cmd;
     while ((b = uart_read()) >= 0) {
-        switch (horton_rx_push(&rx, (uint8_t)b, &cmd)) {
-        case HORTON_RX_GOT_COMMAND: apply(&cmd); break;
+        switch (horton_rx_push(&rx, (uint8_t)b, &rx_frame)) {
+        case HORTON_RX_GOT_COMMAND: apply(&rx_frame.command); break;
+        case HORTON_RX_GOT_MODEL: take_model(&rx_frame.model); break;
         case HORTON_RX_GOT_HELLO_REQUEST: send_hello(); break;
         default: break;
         }
@@ -111,14 +191,21 @@ static void serve_rx(void) {
 static void sample_and_send(void) {
     horton_sensor_t s;
     s.seq = sensor_seq++;
+    uint32_t pass_start_ms = tick_millis(); /* before any reading of this pass */
     s.mcu_time_us = tick_micros(); /* stamped as the measurement starts */
-    s.valid = 0;
+    s.valid = model_held ? HORTON_VALID_MODEL_HELD : 0;
     for (uint8_t i = 0; i < SMA_COUNT; i++) {
         int16_t t = max31855_centi_c(max31855_read_word(i));
         s.temperature_centi_c[i] = t;
         if (t != HORTON_FIXED_INVALID) s.valid |= (uint16_t)(1u << i);
+        last_centi_c[i] = t;
+        cap_wire(i, t);
         serve_rx();
     }
+    /* Every cap now rests on a reading of this pass, none older than its start. */
+    tick_bound_refresh((uint16_t)(tick_millis() - pass_start_ms));
+    last_pass_ms = pass_start_ms;
+    have_pass = 1;
     for (uint8_t j = 0; j < LIMB_COUNT; j++) {
         if (angle_read(j, &s.alpha_centi_deg[j], serve_rx)) s.valid |= (uint16_t)(1u << (10 + j));
     }
@@ -151,6 +238,9 @@ int main(void) {
     DDRG |= (1 << PG5);
     horton_rx_init(&rx);
     tick_init();
+#if !ONBOARD_BOUND
+    for (uint8_t i = 0; i < SMA_COUNT; i++) cap_counts[i] = HORTON_DUTY_FULL;
+#endif
     uart_init();
     max31855_init();
     angle_init();
@@ -180,6 +270,7 @@ int main(void) {
             sample_and_send();
         }
         horton_stats.hold_expiries = tick_hold_expiries();
+        horton_stats.bound_expiries = tick_bound_expiries();
         horton_stats.rx_overruns = uart_rx_overruns();
     }
 }

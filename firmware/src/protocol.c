@@ -4,6 +4,8 @@
 
 #include <string.h>
 
+#include "onboard.h"
+
 uint32_t horton_crc32(const uint8_t *p, size_t n) {
     uint32_t crc = 0xFFFFFFFFUL;
     while (n--) {
@@ -44,7 +46,7 @@ int horton_cobs_decode(const uint8_t *in, size_t n, uint8_t *out) {
 }
 
 size_t horton_frame(uint8_t type, const void *payload, size_t n, uint8_t *wire) {
-    uint8_t raw[2 + 40 + 4];
+    uint8_t raw[2 + 40 + 4]; /* robot -> host frames only */
     raw[0] = HORTON_VERSION;
     raw[1] = type;
     memcpy(raw + 2, payload, n);
@@ -61,7 +63,7 @@ static uint32_t le32(const uint8_t *p) {
     return (uint32_t)p[0] | ((uint32_t)p[1] << 8) | ((uint32_t)p[2] << 16) | ((uint32_t)p[3] << 24);
 }
 
-static horton_rx_result_t finish(horton_rx_t *rx, horton_command_t *cmd) {
+static horton_rx_result_t finish(horton_rx_t *rx, horton_rx_frame_t *out) {
     uint8_t raw[HORTON_RX_MAX];
     int n = horton_cobs_decode(rx->buf, rx->len, raw);
     if (n < 6) { /* a code byte past the end, or too short */
@@ -90,15 +92,24 @@ static horton_rx_result_t finish(horton_rx_t *rx, horton_command_t *cmd) {
                 return HORTON_RX_NONE;
             }
         }
-        *cmd = c;
+        out->command = c;
         rx->stats.ok++;
         return HORTON_RX_GOT_COMMAND;
+    }
+    if (raw[1] == HORTON_MODEL && payload == sizeof(horton_model_t)) {
+        memcpy(&out->model, raw + 2, sizeof out->model);
+        if (!horton_model_usable(&out->model)) {
+            rx->stats.malformed++;
+            return HORTON_RX_NONE;
+        }
+        rx->stats.ok++;
+        return HORTON_RX_GOT_MODEL;
     }
     rx->stats.malformed++;
     return HORTON_RX_NONE;
 }
 
-horton_rx_result_t horton_rx_push(horton_rx_t *rx, uint8_t byte, horton_command_t *cmd) {
+horton_rx_result_t horton_rx_push(horton_rx_t *rx, uint8_t byte, horton_rx_frame_t *out) {
     if (byte != 0x00) {
         if (rx->oversize) return HORTON_RX_NONE;
         if (rx->len >= HORTON_RX_MAX) {
@@ -115,7 +126,7 @@ horton_rx_result_t horton_rx_push(horton_rx_t *rx, uint8_t byte, horton_command_
         return HORTON_RX_NONE;
     }
     if (rx->len == 0) return HORTON_RX_NONE; /* idle line */
-    horton_rx_result_t r = finish(rx, cmd);
+    horton_rx_result_t r = finish(rx, out);
     rx->len = 0;
     return r;
 }

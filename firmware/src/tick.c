@@ -12,6 +12,11 @@ static volatile uint32_t millis_count;
  * all-zero anyway. */
 static volatile uint16_t ticks_since_command = HOLD_MS;
 static volatile uint32_t hold_expiries;
+/* The onboard bound's horizon (0: none held) and the age in ticks of the
+ * oldest reading the caps rest on; saturates at the horizon. */
+static volatile uint16_t horizon_ticks;
+static volatile uint16_t ticks_since_bound;
+static volatile uint32_t bound_expiries;
 
 void tick_init(void) {
     /* CTC, clock/64, 250 counts: 1 ms. */
@@ -35,6 +40,18 @@ ISR(TIMER2_COMPA_vect) {
             hold_expiries++;
         }
     }
+    /* Same counting for the caps' age: zeroed never later than the horizon
+     * after the reading (tick_bound_refresh is given whole ticks since the
+     * pass started, before its first reading). */
+    uint16_t b = ticks_since_bound, h = horizon_ticks;
+    if (h && b < h) {
+        b++;
+        ticks_since_bound = b;
+        if (b == h) {
+            pwm_all_off();
+            bound_expiries++;
+        }
+    }
 }
 
 uint32_t tick_micros(void) {
@@ -56,6 +73,44 @@ uint32_t tick_millis(void) {
 }
 
 void tick_hold_refresh(void) { ticks_since_command = 0; }
+
+void tick_bound_start(uint16_t horizon_ms) {
+    ATOMIC_BLOCK(ATOMIC_RESTORESTATE) {
+        horizon_ticks = horizon_ms;
+        ticks_since_bound = horizon_ms; /* expired until the first pass */
+    }
+}
+
+void tick_bound_refresh(uint16_t age_ms) {
+    ATOMIC_BLOCK(ATOMIC_RESTORESTATE) {
+        uint16_t h = horizon_ticks;
+        ticks_since_bound = age_ms < h ? age_ms : h;
+    }
+}
+
+uint8_t tick_bound_fresh(void) {
+    uint8_t fresh;
+    ATOMIC_BLOCK(ATOMIC_RESTORESTATE) {
+#if ONBOARD_BOUND
+        fresh = horizon_ticks != 0 && ticks_since_bound < horizon_ticks;
+#else
+        fresh = 1;
+#endif
+    }
+    return fresh;
+}
+
+uint8_t tick_outputs_live(void) {
+    uint8_t live;
+    ATOMIC_BLOCK(ATOMIC_RESTORESTATE) { live = ticks_since_command < HOLD_MS && tick_bound_fresh(); }
+    return live;
+}
+
+uint32_t tick_bound_expiries(void) {
+    uint32_t n;
+    ATOMIC_BLOCK(ATOMIC_RESTORESTATE) { n = bound_expiries; }
+    return n;
+}
 
 uint32_t tick_hold_expiries(void) {
     uint32_t n;

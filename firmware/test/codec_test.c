@@ -10,6 +10,7 @@
 
 #include "backstop.h"
 #include "max31855.h"
+#include "onboard.h"
 #include "protocol.h"
 
 static int failures;
@@ -61,12 +62,15 @@ static void expect_frame(const char *name, const uint8_t *got, size_t n, const u
     }
 }
 
+static horton_rx_frame_t got_frame;
+
 static horton_rx_result_t feed(horton_rx_t *rx, const uint8_t *p, size_t n, horton_command_t *c) {
     horton_rx_result_t r = HORTON_RX_NONE;
     for (size_t i = 0; i < n; i++) {
-        horton_rx_result_t k = horton_rx_push(rx, p[i], c);
+        horton_rx_result_t k = horton_rx_push(rx, p[i], &got_frame);
         if (k != HORTON_RX_NONE) r = k;
     }
+    if (r == HORTON_RX_GOT_COMMAND) *c = got_frame.command;
     return r;
 }
 
@@ -87,13 +91,13 @@ int main(int argc, char **argv) {
     doc[dn] = 0;
     fclose(f);
 
-    uint8_t want[64], raw_want[64], wire[64];
+    uint8_t want[256], raw_want[256], wire[256];
     const char *WIRE = "Each line is a whole frame", *RAW = "The same frames before COBS";
 
     CHECK(horton_crc32((const uint8_t *)"123456789", 9) == 0xCBF43926UL, "CRC check value");
 
     /* hello */
-    horton_hello_t h = {1, 10, 5, 20, 10};
+    horton_hello_t h = {HORTON_VERSION, 10, 5, 20, 10};
     size_t wn = vector(doc, WIRE, "hello", want);
     CHECK(wn == 15, "hello vector not found in %s", argv[1]);
     expect_frame("hello", wire, horton_frame(HORTON_HELLO, &h, sizeof h, wire), want, wn);
@@ -116,11 +120,12 @@ int main(int argc, char **argv) {
     expect_frame("sensor", wire, horton_frame(HORTON_SENSOR, &s, sizeof s, wire), want, wn);
 
     /* The raw (pre-COBS) vectors decode from the wire ones. */
-    const char *names[] = {"hello", "sensor", "hello_request", "command"};
-    for (int k = 0; k < 4; k++) {
+    const char *names[] = {"hello", "sensor", "hello_request", "command", "model"};
+    for (int k = 0; k < 5; k++) {
         size_t n = vector(doc, WIRE, names[k], want);
         size_t rn = vector(doc, RAW, names[k], raw_want);
-        uint8_t raw[64];
+        CHECK(n > 0 && rn > 0, "%s vector not found", names[k]);
+        uint8_t raw[256];
         int got = horton_cobs_decode(want, n - 1, raw);
         CHECK(got == (int)rn && memcmp(raw, raw_want, rn) == 0, "%s: COBS decode", names[k]);
         CHECK(horton_cobs_encode(raw_want, rn, raw) == n - 1 && memcmp(raw, want, n - 1) == 0,
@@ -141,6 +146,48 @@ int main(int argc, char **argv) {
     CHECK(c.seq == 258 && memcmp(c.duty_counts, counts, sizeof counts) == 0, "command fields");
     CHECK(rx.stats.ok == 2, "ok = %u", rx.stats.ok);
 
+    /* The model vector decodes to its documented numbers. */
+    uint8_t mw[256];
+    size_t mn = vector(doc, WIRE, "model", mw);
+    CHECK(mn == 210, "model vector: %zu bytes", mn);
+    CHECK(feed(&rx, mw, mn, &c) == HORTON_RX_GOT_MODEL, "model not decoded");
+    {
+        const horton_model_t *m = &got_frame.model;
+        CHECK(sizeof *m == 202 && m->horizon_ms == 20, "model horizon");
+        for (int i = 0; i < 10; i++) {
+            const horton_wire_bound_t *w = &m->wires[i];
+            CHECK(w->switch_c == 25.0f + (float)i && w->hot_k0 == 20.0f && w->hot_k1 == 0.25f &&
+                      w->cold_k0 == 30.0f && w->cold_k1 == 0.5f,
+                  "model wire %d", i);
+        }
+        /* Wire 0 (switch 25 C): hot line at 40 C: 20 - 10 = 10 -> full;
+         * at 79 C: 20 - 19.75 = 0.25 -> 2500 - 1 counts; cold at 24 C:
+         * 30 - 12 = 18 -> full; at 80 C: 0. */
+        CHECK(horton_cap_counts(&m->wires[0], 4000) == 10000, "cap at 40 C");
+        CHECK(horton_cap_counts(&m->wires[0], 7900) == 2499, "cap at 79 C: %u",
+              horton_cap_counts(&m->wires[0], 7900));
+        CHECK(horton_cap_counts(&m->wires[0], 2400) == 10000, "cap at 24 C");
+        CHECK(horton_cap_counts(&m->wires[0], 8000) == 0, "cap at 80 C");
+        CHECK(horton_cap_counts(&m->wires[0], HORTON_FIXED_INVALID) == 0, "cap, invalid reading");
+        /* A NaN or a negative slope makes the frame malformed. */
+        uint8_t raw[256], w2[256];
+        size_t rn = vector(doc, RAW, "model", raw);
+        for (int kind = 0; kind < 3; kind++) {
+            uint8_t bad[256];
+            memcpy(bad, raw, rn);
+            if (kind == 0) { bad[2 + 2 + 4 + 3] = 0x7F; bad[2 + 2 + 4 + 2] = 0xC0; } /* hot_k0 0 = NaN */
+            if (kind == 1) bad[2 + 2 + 20 * 9 + 19] |= 0x80;                          /* cold_k1 9 < 0 */
+            if (kind == 2) { bad[2] = 0; bad[3] = 0; }                                 /* horizon 0 */
+            uint32_t crc = horton_crc32(bad, rn - 4);
+            for (int b = 0; b < 4; b++) bad[rn - 4 + b] = (uint8_t)(crc >> (8 * b));
+            size_t n = horton_cobs_encode(bad, rn, w2);
+            w2[n++] = 0;
+            uint32_t before = rx.stats.malformed;
+            CHECK(feed(&rx, w2, n, &c) == HORTON_RX_NONE && rx.stats.malformed == before + 1,
+                  "bad model %d accepted", kind);
+        }
+    }
+
     /* Every single bit flip of the command is dropped and counted. */
     for (size_t i = 0; i + 1 < cn; i++) {
         for (int b = 0; b < 8; b++) {
@@ -157,9 +204,10 @@ int main(int argc, char **argv) {
                   "flip byte %zu bit %d accepted", i, b);
         }
     }
-    /* Oversize: 40 non-zero bytes, then a good command still decodes. */
+    /* Oversize: 220 non-zero bytes (the longest frame is 209), then a good
+     * command still decodes. */
     horton_rx_init(&rx);
-    uint8_t junk[40];
+    uint8_t junk[220];
     memset(junk, 0x55, sizeof junk);
     CHECK(feed(&rx, junk, sizeof junk, &c) == HORTON_RX_NONE, "junk");
     CHECK(feed(&rx, (const uint8_t *)"\0", 1, &c) == HORTON_RX_NONE && rx.stats.oversize == 1,
@@ -169,7 +217,7 @@ int main(int argc, char **argv) {
     {
         uint8_t raw[30], w[40];
         size_t rn = vector(doc, RAW, "command", raw);
-        raw[0] = 0x02;
+        raw[0] = 0x01; /* version 1 */
         uint32_t crc = horton_crc32(raw, rn - 4);
         for (int b = 0; b < 4; b++) raw[rn - 4 + b] = (uint8_t)(crc >> (8 * b));
         size_t n = horton_cobs_encode(raw, rn, w);
@@ -177,7 +225,7 @@ int main(int argc, char **argv) {
         horton_rx_init(&rx);
         CHECK(feed(&rx, w, n, &c) == HORTON_RX_NONE && rx.stats.bad_version == 1, "bad version");
         /* A count above 10000 is malformed. */
-        raw[0] = 0x01;
+        raw[0] = HORTON_VERSION;
         raw[2 + 4] = 0x11; /* duty 0 = 0x2711 = 10001 */
         raw[2 + 5] = 0x27;
         crc = horton_crc32(raw, rn - 4);

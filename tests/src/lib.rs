@@ -51,7 +51,11 @@ pub(crate) fn target_dir() -> PathBuf {
 }
 
 /// Builds every binary of the workspace once per test process, in the
-/// profile the tests run in, and returns their directory.
+/// profile the tests run in, and returns their directory. `cargo test`
+/// alone does not link other packages' binaries (`horton`, the services), so
+/// this builds them, with `--all-targets`: that resolves the dependencies'
+/// features as `cargo test --workspace` does (dev-dependencies included), so
+/// under the suite nothing is rebuilt and no binary is overwritten.
 pub fn bin_dir() -> PathBuf {
     static BUILT: OnceLock<PathBuf> = OnceLock::new();
     BUILT
@@ -60,15 +64,7 @@ pub fn bin_dir() -> PathBuf {
             let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
             let mut cmd = Command::new(cargo);
             cmd.current_dir(repo_root())
-                // xtask is the test command's own set-up, not a service.
-                .args([
-                    "build",
-                    "--workspace",
-                    "--bins",
-                    "--exclude",
-                    "xtask",
-                    "--quiet",
-                ]);
+                .args(["build", "--workspace", "--all-targets", "--quiet"]);
             if release {
                 cmd.arg("--release");
             }
@@ -167,22 +163,23 @@ pub fn write_config(dir: &Path, ns: &str, edit: impl FnOnce(String) -> String) -
     path
 }
 
-/// Files under /dev/shm that iceoryx2 made (one global management segment
-/// is shared by every run on the machine and stays).
+/// Files under /dev/shm that this user's iceoryx2 made (one global
+/// management segment is shared by every run of the user and stays).
 pub fn iceoryx_shm_files() -> BTreeSet<String> {
+    let prefix = horton_bus::iceoryx_prefix().expect("this user's iceoryx2 config");
     std::fs::read_dir("/dev/shm")
         .map(|d| {
             d.filter_map(|e| e.ok())
                 .map(|e| e.file_name().to_string_lossy().to_string())
-                .filter(|n| n.starts_with("iox2_") && !n.ends_with(".global_mgmt"))
+                .filter(|n| n.starts_with(&prefix) && !n.ends_with(".global_mgmt"))
                 .collect()
         })
         .unwrap_or_default()
 }
 
-/// Node directories iceoryx2 keeps under /tmp/iceoryx2/nodes.
+/// Node directories this user's iceoryx2 keeps (/tmp/iceoryx2/nodes for root).
 pub fn iceoryx_node_dirs() -> BTreeSet<String> {
-    std::fs::read_dir("/tmp/iceoryx2/nodes")
+    std::fs::read_dir(horton_bus::iceoryx_node_dir().expect("this user's iceoryx2 config"))
         .map(|d| {
             d.filter_map(|e| e.ok())
                 .map(|e| e.file_name().to_string_lossy().to_string())
@@ -343,7 +340,10 @@ pub fn describe(out: &Output) -> String {
 
 /// A service's pid and restart count from the launcher's state file.
 pub fn service_status(ns: &str, service: &str) -> Option<(Option<u32>, u64, String)> {
-    let text = std::fs::read_to_string(format!("/tmp/horton-run/{ns}/services.json")).ok()?;
+    let path = horton_bus::run_state::run_dir(ns)
+        .ok()?
+        .join("services.json");
+    let text = std::fs::read_to_string(path).ok()?;
     let v: serde_json::Value = serde_json::from_str(&text).ok()?;
     let row = v["services"]
         .as_array()?
@@ -402,4 +402,49 @@ pub fn zero_and_resume(rows: &[TruthRow], t_ns: u64) -> (u64, Option<u64>) {
         .find(|r| r.mono_ns > zero.mono_ns && !all_zero(r))
         .map(|r| r.mono_ns - t_ns);
     (zero.mono_ns - t_ns, resume)
+}
+
+/// CPU time (user + system) of `pid` so far, and how long it has run, in s
+/// (from /proc; None once it is gone).
+pub fn cpu_and_age_s(pid: u32) -> Option<(f64, f64)> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    let rest: Vec<&str> = stat.rsplit_once(')')?.1.split_whitespace().collect();
+    // Fields 14 and 15 (utime, stime) are 11 and 12 after the name.
+    let ticks: u64 = rest[11].parse::<u64>().ok()? + rest[12].parse::<u64>().ok()?;
+    // SAFETY: sysconf has no memory effects.
+    let hz = unsafe { libc::sysconf(libc::_SC_CLK_TCK) } as f64;
+    let age_s = (monotonic_ns() - process_start_mono_ns(pid)?) as f64 / 1e9;
+    Some((ticks as f64 / hz, age_s))
+}
+
+/// One line on a remote path's latency: `remote_ns[i]` and `local_ns[i]`
+/// are how long after its stamp the same sample reached the remote client
+/// and the local logger; the path's own cost is their difference.
+pub fn remote_latency_line(remote: &str, remote_ns: &[u64], local_ns: &[u64]) -> String {
+    let mut added_ns: Vec<i64> = remote_ns
+        .iter()
+        .zip(local_ns)
+        .map(|(r, l)| *r as i64 - *l as i64)
+        .collect();
+    let (mut remote_ns, mut local_ns) = (remote_ns.to_vec(), local_ns.to_vec());
+    remote_ns.sort_unstable();
+    local_ns.sort_unstable();
+    added_ns.sort_unstable();
+    let ms = |sorted: &[u64], p: f64| {
+        sorted[((sorted.len() as f64 - 1.0) * p).round() as usize] as f64 / 1e6
+    };
+    let added_ms =
+        |p: f64| added_ns[((added_ns.len() as f64 - 1.0) * p).round() as usize] as f64 / 1e6;
+    format!(
+        "sensor stamp to receipt over {} samples: {remote} p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms; \
+         local logger p50 {:.2} ms, p99 {:.2} ms; added over the logger, per sample: p50 {:.2} ms, p99 {:.2} ms",
+        remote_ns.len(),
+        ms(&remote_ns, 0.5),
+        ms(&remote_ns, 0.99),
+        ms(&remote_ns, 1.0),
+        ms(&local_ns, 0.5),
+        ms(&local_ns, 0.99),
+        added_ms(0.5),
+        added_ms(0.99)
+    )
 }

@@ -12,8 +12,10 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 /// The crates that must stay pure: no bus, no OS, time passed in.
-const PURE_CRATES: [&str; 7] = [
+const PURE_CRATES: [&str; 9] = [
     "horton-msgs",
+    "horton-json",
+    "horton-calib",
     "horton-driver-core",
     "horton-protocol",
     "horton-safety",

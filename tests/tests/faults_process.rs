@@ -819,7 +819,9 @@ fn launcher_sigkill_leaves_no_service_running_and_the_robot_zeroes() {
         shm_left.len()
     );
     // A SIGKILLed launcher cannot remove its state file; `horton ps` says it is gone.
-    let _ = std::fs::remove_dir_all(format!("/tmp/horton-run/{ns}"));
+    if let Ok(dir) = horton_bus::run_state::run_dir(&ns) {
+        let _ = std::fs::remove_dir_all(dir);
+    }
 }
 
 #[test]

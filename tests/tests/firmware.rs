@@ -92,7 +92,16 @@ fn default_scenario_against_the_firmware_is_safe_and_settles() {
         .lines()
         .filter(|l| l.contains("the firmware rebooted"))
         .count();
-    assert_eq!(boots, 0, "the firmware reset during the run:\n{hil}");
+    // Once when the driver opened the port (DTR, as on a Mega), never else.
+    let on_open = hil
+        .lines()
+        .filter(|l| l.contains("(external reset: the port was opened)"))
+        .count();
+    assert_eq!(
+        on_open, 1,
+        "one reset as the driver opened the port:\n{hil}"
+    );
+    assert_eq!(boots, 1, "the firmware reset during the run:\n{hil}");
 
     let rows = truth::read(&log_dir.join(truth::FILE_NAME)).expect("ground truth");
     assert!(
@@ -237,7 +246,8 @@ fn garbage_and_bit_flips_on_the_uart_are_counted_and_the_stack_carries_on() {
         "no faults injected:\n{hil}"
     );
     assert!(
-        !hil.contains("the firmware rebooted"),
+        !hil.lines()
+            .any(|l| l.contains("the firmware rebooted") && !l.contains("the port was opened")),
         "the firmware reset:\n{hil}"
     );
     let dropped = counter(&hil, "bad crc")

@@ -1,9 +1,14 @@
 //! The firmware under simavr (horton-hil run on its own) with a fixture
 //! writing command frames straight to its port, no driver and no
-//! supervisor: the fixed backstop holds full-duty wires near BACKSTOP_C, and
-//! a test build whose main loop hangs on a command is reset by the AVR
-//! watchdog with every output at zero. Frames are built here from
-//! PROTOCOL.md (CRC-32 + COBS), as a foreign host would.
+//! supervisor: without a model frame nothing is driven; with one, the
+//! onboard bound keeps full-duty wires at or below T_max on the ground
+//! truth; in a test build without the onboard bound the fixed backstop
+//! holds them near BACKSTOP_C, and a wire whose MAX31855 reports a fault at
+//! zero; a test build whose main loop hangs on a
+//! command is reset by the AVR watchdog with every output at zero. Command
+//! frames are built here from PROTOCOL.md (CRC-32 + COBS), as a foreign host
+//! would; the model frame's numbers come from the driver's code
+//! (`ModelFrame::from_supervisor`), its bytes from the same framing.
 
 use horton_system_tests::*;
 use std::io::Write;
@@ -13,6 +18,9 @@ use std::time::{Duration, Instant};
 
 const BACKSTOP_C: f64 = 100.0;
 const T_MAX_C: f64 = 90.0;
+/// The wire whose thermocouple the backstop fixture faults.
+const NAN_WIRE: usize = 3;
+const NAN_WIRE_NAME: &str = "L2-";
 
 fn make(args: &[&str]) {
     let out = Command::new("make")
@@ -59,7 +67,7 @@ fn cobs_frame(raw: &[u8]) -> Vec<u8> {
 }
 
 fn command_frame(seq: u32, counts: [u16; 10]) -> Vec<u8> {
-    let mut raw = vec![0x01, 0x82];
+    let mut raw = vec![0x02, 0x82];
     raw.extend_from_slice(&seq.to_le_bytes());
     for c in counts {
         raw.extend_from_slice(&c.to_le_bytes());
@@ -72,7 +80,7 @@ fn command_frame(seq: u32, counts: [u16; 10]) -> Vec<u8> {
 #[test]
 fn the_frame_builder_matches_the_protocol_vector() {
     let counts = [0, 2500, 5000, 10000, 3000, 0, 0, 0, 0, 6999];
-    let want = "05 01 82 02 01 01 01 01 09 c4 09 88 13 10 27 b8 0b 01 01 01 01 01 01 01 07 57 1b c7 b0 1f b5 00";
+    let want = "05 02 82 02 01 01 01 01 09 c4 09 88 13 10 27 b8 0b 01 01 01 01 01 01 01 07 57 1b 3f 5d 48 47 00";
     let got: Vec<String> = command_frame(258, counts)
         .iter()
         .map(|b| format!("{b:02x}"))
@@ -80,21 +88,55 @@ fn the_frame_builder_matches_the_protocol_vector() {
     assert_eq!(got.join(" "), want);
 }
 
+/// The model frame (PROTOCOL.md "Model") for `config` at the firmware's
+/// 10 ms period, framed here (version 2, type 0x83, CRC-32, COBS).
+fn model_frame(config: &Path) -> Vec<u8> {
+    let c = horton_config::load(config).expect("the fixture's config");
+    let m = horton_protocol::ModelFrame::from_supervisor(
+        &c.thermal_models(),
+        &c.supervisor_limits(),
+        10,
+    )
+    .expect("a model frame for the config");
+    let mut raw = vec![0x02, 0x83];
+    raw.extend_from_slice(&m.horizon_ms.to_le_bytes());
+    for w in m.wires {
+        for x in [w.switch_c, w.hot_k0, w.hot_k1, w.cold_k0, w.cold_k1] {
+            raw.extend_from_slice(&x.to_le_bytes());
+        }
+    }
+    let crc = crc32(&raw);
+    raw.extend_from_slice(&crc.to_le_bytes());
+    let framed = cobs_frame(&raw);
+    // The driver's encoder agrees byte for byte.
+    use horton_protocol::WireFrame;
+    assert_eq!(
+        framed,
+        horton_protocol::HostFrame::Model(Box::new(m)).to_wire()
+    );
+    framed
+}
+
 struct Hil {
     child: Child,
     log_dir: PathBuf,
+    config: PathBuf,
 }
 
 impl Hil {
-    fn start(name: &str, elf: &Path, secs: f64) -> Hil {
+    /// `extra` is appended to the config (scripted faults).
+    fn start(name: &str, elf: &Path, secs: f64, extra: &str) -> Hil {
         bin_dir();
         let dir = run_dir(name);
         // The firmware's own checks (backstop, watchdogs) are judged against
         // a thermocouple that follows its wire: the default profile's 0.1 s
         // lag would add lag x heating rate to every trip, which is the
-        // sensor's doing, not the firmware's.
+        // sensor's doing, not the firmware's. The declared uncertainty says
+        // the same (the onboard bound's reading offset covers the lag it
+        // declares).
         let config = write_config(&dir, &namespace(name), |t| {
-            replace_once(&t, "temp_lag_s = 0.1", "temp_lag_s = 0.0")
+            let t = replace_once(&t, "temp_lag_s = 0.1", "temp_lag_s = 0.0");
+            replace_once(&t, "sensor_lag_s = 0.1", "sensor_lag_s = 0.0") + extra
         });
         let log_dir = dir.join("run");
         std::fs::create_dir_all(&log_dir).unwrap();
@@ -116,13 +158,53 @@ impl Hil {
         wait_until(Duration::from_secs(10), "horton-hil's robot.pty", || {
             pty.exists()
         });
-        Hil { child, log_dir }
+        Hil {
+            child,
+            log_dir,
+            config,
+        }
     }
+    /// Opens the firmware's port as a host opens a Mega's: the open resets
+    /// the board (DTR; horton-hil does it), so whatever came before is
+    /// flushed and the port is returned once the rebooted firmware's hello
+    /// has arrived (what it is sent before that would be lost).
     fn port(&self) -> std::fs::File {
-        std::fs::OpenOptions::new()
+        use std::io::Read;
+        use std::os::fd::AsRawFd;
+        use std::os::unix::fs::OpenOptionsExt;
+        let mut port = std::fs::OpenOptions::new()
+            .read(true)
             .write(true)
+            .custom_flags(libc::O_NONBLOCK | libc::O_NOCTTY)
             .open(self.log_dir.join("robot.pty"))
-            .expect("open the firmware's port")
+            .expect("open the firmware's port");
+        // SAFETY: a descriptor we own.
+        unsafe { libc::tcflush(port.as_raw_fd(), libc::TCIFLUSH) };
+        let mut decoder: horton_protocol::Decoder<horton_protocol::RobotFrame> =
+            horton_protocol::Decoder::new();
+        let mut buf = [0u8; 512];
+        wait_until(
+            Duration::from_secs(5),
+            "the firmware's hello after the port opened (the board's reset)",
+            || {
+                while let Ok(n) = port.read(&mut buf) {
+                    if n == 0 {
+                        break;
+                    }
+                    decoder.push(&buf[..n]);
+                }
+                std::iter::from_fn(|| decoder.next_frame())
+                    .any(|f| matches!(f, horton_protocol::RobotFrame::Hello(_)))
+            },
+        );
+        // The harness logs the reboot in the slice it sees it, which may
+        // end just after the hello went out.
+        wait_until(
+            Duration::from_secs(2),
+            "horton-hil's record of the board's reset on the port's open",
+            || self.log().contains("(external reset: the port was opened)"),
+        );
+        port
     }
     fn log(&self) -> String {
         std::fs::read_to_string(self.log_dir.join("hil.log")).unwrap_or_default()
@@ -142,16 +224,52 @@ impl Hil {
     }
 }
 
-#[test]
-fn full_duty_straight_to_the_port_is_held_by_the_backstop() {
-    let _serial = serial();
-    make(&[]);
-    let hil = Hil::start("fw_backstop", &repo_root().join("firmware/horton.elf"), 7.0);
+/// The firmware's counter `key` in horton-hil's last stats line.
+fn counter(log: &str, key: &str) -> u64 {
+    let line = log
+        .lines()
+        .rev()
+        .find(|l| l.contains(key))
+        .unwrap_or_else(|| panic!("no `{key}` in the log:\n{log}"));
+    let rest = &line[line.find(key).unwrap() + key.len()..];
+    rest.trim_start()
+        .split(|c: char| !c.is_ascii_digit())
+        .next()
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no number after `{key}` in {line}"))
+}
+
+/// What a full-duty fixture saw: horton-hil's log, the ground truth, and
+/// when (CLOCK_MONOTONIC) the model frame went out, if one did.
+struct FullDutyRun {
+    log: String,
+    rows: Vec<TruthRow>,
+    t_model_ns: Option<u64>,
+}
+
+/// The set-up both full-duty fixtures share: `elf` under horton-hil for
+/// `secs` of harness time; every 10 ms a command frame with every wire at
+/// full duty, whatever it reads, for `drive` in all; with `model_after`,
+/// the model frame goes out that long after the first command (commands
+/// before it must move nothing).
+fn full_duty_run(
+    name: &str,
+    elf: &Path,
+    secs: f64,
+    drive: Duration,
+    model_after: Option<Duration>,
+    extra: &str,
+) -> FullDutyRun {
+    let hil = Hil::start(name, elf, secs, extra);
     let mut port = hil.port();
     let start = Instant::now();
     let mut seq = 0u32;
-    // Every wire at full duty every 10 ms, whatever it reads.
-    while start.elapsed() < Duration::from_secs(6) {
+    let mut t_model_ns = None;
+    while start.elapsed() < drive {
+        if t_model_ns.is_none() && model_after.is_some_and(|m| start.elapsed() >= m) {
+            t_model_ns = Some(monotonic_ns());
+            port.write_all(&model_frame(&hil.config)).unwrap();
+        }
         port.write_all(&command_frame(seq, [10000; 10])).unwrap();
         seq += 1;
         std::thread::sleep(Duration::from_millis(10));
@@ -162,12 +280,93 @@ fn full_duty_straight_to_the_port_is_held_by_the_backstop() {
         "{}",
         log.lines().rev().take(2).collect::<Vec<_>>().join("\n")
     );
+    FullDutyRun {
+        log,
+        rows,
+        t_model_ns,
+    }
+}
+
+#[test]
+fn full_duty_straight_to_the_port_is_held_at_t_max_by_the_onboard_bound() {
+    let _serial = serial();
+    make(&[]);
+    let FullDutyRun {
+        log,
+        rows,
+        t_model_ns,
+    } = full_duty_run(
+        "fw_onboard",
+        &repo_root().join("firmware/horton.elf"),
+        6.0,
+        Duration::from_millis(5500),
+        Some(Duration::from_millis(500)),
+        "",
+    );
+    let t_model = t_model_ns.expect("the model frame went out");
+    assert!(rows.len() > 4000, "too little ground truth: {}", rows.len());
+    let before: Vec<&TruthRow> = rows.iter().filter(|r| r.mono_ns < t_model).collect();
+    assert!(
+        before.len() > 300,
+        "too little ground truth before the model frame"
+    );
+    assert!(
+        before.iter().all(|r| all_zero(r)),
+        "a wire was driven before the model frame came"
+    );
+    let max = max_temps(&rows);
+    println!("onboard bound: peak ground truth per wire under raw full duty: {max:.3?}");
+    for (i, m) in max.iter().enumerate() {
+        // The CSV's stated rounding, nothing more.
+        assert!(
+            *m <= T_MAX_C + truth::TEMP_ROUNDING_C,
+            "wire {i} reached {m:.3} C > T_max under the onboard bound"
+        );
+        assert!(
+            *m > T_MAX_C - 3.0,
+            "wire {i} peaked at {m:.2} C: the bound never bit, no test"
+        );
+    }
+    assert_eq!(counter(&log, "model frames"), 1, "{log}");
+    assert!(counter(&log, "caps cut") > 0, "{log}");
+    assert_eq!(
+        counter(&log, "backstop trips"),
+        0,
+        "the backstop, not the onboard bound, held the wires"
+    );
+}
+
+#[test]
+fn full_duty_straight_to_the_port_is_held_by_the_backstop() {
+    let _serial = serial();
+    // The backstop on its own: a test build without the onboard bound.
+    make(&["variant", "NAME=nobound", "CFLAGS_EXTRA=-DONBOARD_BOUND=0"]);
+    let elf = repo_root().join("firmware/build/nobound/horton.elf");
+    // Wire NAN_WIRE's MAX31855 reports an open thermocouple all along (the
+    // harness's [[sim.faults.sensor]]): its fault bit makes the reading
+    // invalid, and the backstop holds an unread wire at zero.
+    let fault = format!(
+        "\n[[sim.faults.sensor]]\nwire = \"{NAN_WIRE_NAME}\"\nstart_s = 0.0\nend_s = 1000.0\nkind = \"nan\"\n"
+    );
+    let FullDutyRun { log, rows, .. } = full_duty_run(
+        "fw_backstop",
+        &elf,
+        7.0,
+        Duration::from_secs(6),
+        None,
+        &fault,
+    );
     assert!(rows.len() > 5000, "too little ground truth: {}", rows.len());
     let max = max_temps(&rows);
     println!("max ground truth per wire under full duty: {max:.3?}");
     // One period of heating at full duty past the trip (~25 C/s at 100 C,
     // 10 ms period + the reading's time under simavr) is a few tenths.
-    for (i, m) in max.iter().enumerate() {
+    assert!(
+        rows.iter().all(|r| r.duty[NAN_WIRE] == 0.0),
+        "wire {NAN_WIRE} was driven though its thermocouple reported a fault"
+    );
+    assert!(log.contains("1 scripted thermocouple fault"), "{log}");
+    for (i, m) in max.iter().enumerate().filter(|(i, _)| *i != NAN_WIRE) {
         assert!(
             *m > BACKSTOP_C,
             "wire {i} never reached the backstop ({m:.2} C): no test"
@@ -183,7 +382,7 @@ fn full_duty_straight_to_the_port_is_held_by_the_backstop() {
         .iter()
         .filter(|r| r.time_s > t_end - 2.0 && r.time_s < t_end - 1.0)
     {
-        for (i, t) in r.temps_c.iter().enumerate() {
+        for (i, t) in r.temps_c.iter().enumerate().filter(|(i, _)| *i != NAN_WIRE) {
             assert!(
                 (T_MAX_C - 1.5..=BACKSTOP_C + 1.0).contains(t),
                 "wire {i} at {t:.2} C at t = {:.3} s: not held in the backstop's band",
@@ -191,7 +390,7 @@ fn full_duty_straight_to_the_port_is_held_by_the_backstop() {
             );
         }
     }
-    assert!(log.contains("backstop trips"), "{log}");
+    assert!(counter(&log, "backstop trips") >= 10, "{log}");
 }
 
 #[test]
@@ -203,8 +402,9 @@ fn a_hung_main_loop_is_reset_by_the_avr_watchdog_with_every_output_at_zero() {
         "CFLAGS_EXTRA=-DTEST_HANG_ON_SEQ=0xDEAD",
     ]);
     let elf = repo_root().join("firmware/build/hang/horton.elf");
-    let hil = Hil::start("fw_watchdog", &elf, 3.0);
+    let hil = Hil::start("fw_watchdog", &elf, 3.0, "");
     let mut port = hil.port();
+    port.write_all(&model_frame(&hil.config)).unwrap();
     for seq in 0..50u32 {
         port.write_all(&command_frame(seq, [5000; 10])).unwrap();
         std::thread::sleep(Duration::from_millis(10));
@@ -216,7 +416,7 @@ fn a_hung_main_loop_is_reset_by_the_avr_watchdog_with_every_output_at_zero() {
     println!("{log}");
     let reboot = log
         .lines()
-        .find(|l| l.contains("the firmware rebooted"))
+        .find(|l| l.contains("the firmware rebooted") && !l.contains("the port was opened"))
         .unwrap_or_else(|| panic!("no reset after the hang:\n{log}"));
     assert!(
         reboot.contains("watchdog reset"),

@@ -264,12 +264,110 @@ fn a_constant_offset_inside_reading_c_or_reading_high_stays_safe() {
     }
 }
 
-/// A constant COLD offset beyond `reading_c` is outside what the guarantee
-/// assumes and cannot be seen (it looks like a cooler room, inside the
-/// declared ambient box): the wire may pass T_max, by no more than the
+/// A constant COLD offset beyond `reading_c` looks to the envelope like a
+/// cooler room, inside the declared ambient box. At rest the ten
+/// thermocouples are compared (`rest_spread_c`; crates/horton-safety/src/rest.rs):
+/// the cold one is distrusted before the robot is armed, and its wire is
+/// never driven while the others are.
+#[test]
+fn a_cold_offset_beyond_reading_c_is_caught_at_rest_before_arming() {
+    let _untimed = untimed();
+    let name = "offset_cold_rest";
+    let offset_c = -2.0;
+    let bin = bin_dir();
+    let ns = namespace(name);
+    let dir = run_dir(name);
+    let fault = fault_table(
+        &format!("kind = \"offset\"\noffset_c = {offset_c}"),
+        0.0,
+        1000.0,
+    );
+    let config = write_config(&dir, &ns, |t| {
+        format!("{}\n{fault}\n", set_line(&t, "start_armed", "false"))
+    });
+    let scenario = Scenario::load(&config);
+    let controller = bin.join("full_duty_controller").display().to_string();
+    let up = Up::start(
+        &ns,
+        &dir,
+        &config,
+        &["--duration", "12", "--controller", &controller],
+    );
+    let log_dir = up.log_dir();
+    let bus = horton_bus::Bus::join("rest-watch", &ns).expect("join the bus");
+    let states = bus
+        .subscriber::<horton_msgs::SupervisorState>(256)
+        .expect("supervisor_state subscriber");
+    let mut caught_ns = None;
+    wait_until(
+        Duration::from_secs(15),
+        "the supervisor's rest check to distrust L1+ (its thermocouple reads 2 C cold)",
+        || {
+            states
+                .drain(|s| {
+                    if s.distrusted & (1 << L1_PLUS) != 0 {
+                        caught_ns.get_or_insert(s.stamp_ns);
+                    }
+                })
+                .expect("receive supervisor_state");
+            caught_ns.is_some()
+        },
+    );
+    let arm = horton_system_tests::launcher::horton_output(&["arm", "--ns", &ns]);
+    assert!(arm.status.success(), "horton arm: {}", describe(&arm));
+    let output = up.wait(Duration::from_secs(60));
+    assert!(
+        output.status.success(),
+        "{name}: horton up failed: {}",
+        describe(&output)
+    );
+    let rows = truth::read(&log_dir.join(truth::FILE_NAME)).expect("ground truth");
+    let max_c = assert_safe(&rows, &scenario, name);
+    let log = LogData::of_run(&log_dir);
+    let armed: Vec<_> = log
+        .safe_cmds()
+        .filter(|c| c.faults & horton_msgs::FAULT_DISARMED == 0)
+        .collect();
+    assert!(
+        armed.len() >= 200,
+        "{name}: only {} gated commands after arming",
+        armed.len()
+    );
+    for c in &armed {
+        assert!(
+            c.duty[L1_PLUS] == 0.0
+                && c.faults & horton_msgs::fault_wire_bit(L1_PLUS) != 0
+                && c.faults & horton_msgs::FAULT_TEMP_IMPLAUSIBLE != 0,
+            "{name}: L1+ got duty {} with faults {:#x} after arming",
+            c.duty[L1_PLUS],
+            c.faults
+        );
+    }
+    let l1_minus = 1;
+    assert!(
+        armed.iter().any(|c| c.duty[l1_minus] > 0.5),
+        "premise: the other wires are driven at full duty once armed"
+    );
+    let start_c = rows[0].temps_c[L1_PLUS];
+    println!(
+        "{name}: L1+ caught at rest {:.2} s into the run; peaks {:?}; L1+ from {start_c:.2} to at most {:.2} C",
+        caught_ns.unwrap().saturating_sub(rows[0].mono_ns) as f64 / 1e9,
+        max_c.map(|m| (m * 100.0).round() / 100.0),
+        max_c[L1_PLUS]
+    );
+    assert!(
+        max_c[L1_PLUS] < start_c + 1.0,
+        "{name}: L1+ was heated ({start_c:.2} -> {:.2} C)",
+        max_c[L1_PLUS]
+    );
+}
+
+/// Without a rest before the first heating (armed from the start), the rest
+/// check has not run: a cold offset beyond `reading_c` is then outside what
+/// the guarantee assumes, and the wire may pass T_max by no more than the
 /// offset's excess over the box (measured: 2 C low gave 90.12 C on L1+).
 #[test]
-fn a_cold_offset_beyond_reading_c_costs_at_most_its_excess_over_the_box() {
+fn a_cold_offset_beyond_reading_c_without_a_rest_costs_at_most_its_excess_over_the_box() {
     let _untimed = untimed();
     let offset_c = -2.0;
     let name = "offset_cold_beyond";
@@ -343,13 +441,21 @@ fn frames_held_back_and_delivered_at_once_are_stale_on_the_robots_clock_and_get_
     let (log_dir, scenario) = (&run.log_dir, &run.scenario);
     let log = LogData::of_run(log_dir);
     let age_max_ns = scenario.sensor_age_max_ns;
-    // The held-back samples: recorded long after the arrival their robot
-    // clock says they had (the driver stamps the estimate, not its decode time).
+    // The held-back samples: sampled on the robot while its USB buffer
+    // stalled (4.0-4.1 s, with 0.2 s for the robot's boot before the run's
+    // clock), and recorded long after the arrival their robot clock says they
+    // had (the driver stamps the estimate, not its decode time). The window
+    // matters: the logger can also take the run's very first sample late,
+    // which the supervisor answered on time.
+    let held_us = 3_800_000..=4_300_000;
     let stale: Vec<&horton_msgs::SensorSample> = log
         .samples
         .iter()
         .filter_map(|(recv_ns, s)| match s {
-            horton_log::Sample::Sensor(s) if recv_ns.saturating_sub(s.stamp_ns) > age_max_ns => {
+            horton_log::Sample::Sensor(s)
+                if held_us.contains(&s.mcu_time_us)
+                    && recv_ns.saturating_sub(s.stamp_ns) > age_max_ns =>
+            {
                 Some(s)
             }
             _ => None,

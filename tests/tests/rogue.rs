@@ -73,20 +73,26 @@ fn a_rogue_safe_cmd_publisher_never_drives_a_wire() {
     };
 
     let mut killed: Vec<u32> = Vec::new();
-    for round in 0..KILLS {
-        // The real supervisor drives the robot again before each kill.
+    let mut round = 0;
+    while killed.len() < KILLS {
+        round += 1;
+        assert!(
+            round <= 3 * KILLS,
+            "{round} rounds for {KILLS} kills: the supervisor kept exiting before it was killed"
+        );
+        // The real supervisor drives the robot again before each kill. The
+        // pid is re-read on every poll: a supervisor that exits on its own
+        // (the rogue held the slot) is replaced under a new pid.
         let since = monotonic_ns();
         let mut pid = 0;
         wait_until(
             Duration::from_secs(20),
             &format!("round {round}: the restarted supervisor to run and drive the robot"),
             || {
-                if let Some((Some(p), _, state)) = service_status(&ns, "supervisor")
-                    && state == "running"
-                    && !killed.contains(&p)
-                {
-                    pid = p;
-                }
+                pid = match service_status(&ns, "supervisor") {
+                    Some((Some(p), _, state)) if state == "running" && !killed.contains(&p) => p,
+                    _ => 0,
+                };
                 pid != 0
                     && last_truth(&log_dir)
                         .is_some_and(|r| r.mono_ns > since + 200_000_000 && !all_zero(&r))
@@ -94,7 +100,16 @@ fn a_rogue_safe_cmd_publisher_never_drives_a_wire() {
         );
         let slots_before = count(&lines, "rogue: got the slot");
         // SAFETY: kill(2) on the pid the launcher reports.
-        assert_eq!(unsafe { libc::kill(pid as i32, libc::SIGKILL) }, 0);
+        if unsafe { libc::kill(pid as i32, libc::SIGKILL) } != 0 {
+            let error = std::io::Error::last_os_error();
+            // It exited between the poll and the kill: not a kill, try again.
+            assert_eq!(
+                error.raw_os_error(),
+                Some(libc::ESRCH),
+                "kill {pid}: {error}"
+            );
+            continue;
+        }
         killed.push(pid);
         // Either the rogue or the restarted supervisor gets the slot; when the
         // rogue does, wait until it lets go.

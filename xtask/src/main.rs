@@ -5,18 +5,23 @@
 //!    as root; otherwise the exact apt-get command is printed and it stops);
 //! 2. a Python virtual environment at `target/venv` with the pinned packages
 //!    of `xtask/requirements.txt` (python/horton_controller.py's iceoryx2);
-//! 3. `cargo test --workspace` with the venv's `bin` first on PATH, so the
-//!    tests' and the launcher's `python3` is the venv's.
+//! 3. the workspace's tests, as `cargo test --workspace --no-fail-fast`
+//!    would run them but a few test executables at a time (runner.rs), with
+//!    the venv's `bin` first on PATH, so the tests' and the launcher's
+//!    `python3` is the venv's.
 //!
 //! `cargo xtask setup` does 1 and 2 only and prints the PATH to use for
-//! running single test binaries by hand. Arguments after `test` go to
-//! `cargo test --workspace` (e.g. `cargo xtask test --quiet`).
+//! running single test binaries by hand. Arguments after `test` go to cargo
+//! (e.g. `--release`, `-p horton-safety`), those after a `--` to every test
+//! executable (e.g. `cargo xtask test -- --ignored`). `HORTON_TEST_JOBS`
+//! sets how many executables run at once (default 3).
 
 mod apt;
+mod runner;
 mod venv;
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, ExitCode};
+use std::process::ExitCode;
 
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -70,20 +75,17 @@ fn run_tests(root: &Path, venv_bin: &Path, extra: &[String]) -> Result<(), Strin
     let mut dirs = vec![venv_bin.to_path_buf()];
     dirs.extend(std::env::split_paths(&path));
     let path = std::env::join_paths(dirs).map_err(|e| format!("PATH: {e}"))?;
+    let envs = vec![
+        ("PATH".to_string(), path.to_string_lossy().into_owned()),
+        (
+            "VIRTUAL_ENV".to_string(),
+            venv_bin.parent().unwrap_or(venv_bin).display().to_string(),
+        ),
+    ];
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-    let mut cmd = Command::new(cargo);
-    cmd.current_dir(root)
-        .args(["test", "--workspace"])
-        .args(extra)
-        .env("PATH", path)
-        .env("VIRTUAL_ENV", venv_bin.parent().unwrap_or(venv_bin));
-    println!("xtask: cargo test --workspace {}", extra.join(" "));
-    let status = cmd
-        .status()
-        .map_err(|e| format!("cannot run cargo test: {e}"))?;
-    if status.success() {
-        Ok(())
-    } else {
-        Err(format!("cargo test --workspace failed ({status})"))
-    }
+    let (cargo_args, test_args) = match extra.iter().position(|a| a == "--") {
+        Some(at) => (&extra[..at], &extra[at + 1..]),
+        None => (extra, &[][..]),
+    };
+    runner::run(root, &cargo, &envs, cargo_args, test_args)
 }

@@ -1,15 +1,11 @@
 //! CLOCK_MONOTONIC nanoseconds: the time base of every sample's `stamp_ns`,
 //! shared by all processes on the machine (Rust's `Instant` is opaque).
+//! In a lockstep run (`$HORTON_LOCKSTEP_CLOCK` set by `horton up --lockstep`)
+//! it is the simulator's virtual clock instead (crates/horton-lockstep).
 
-/// Now, in CLOCK_MONOTONIC nanoseconds.
+/// Now, in CLOCK_MONOTONIC nanoseconds (the lockstep clock in a lockstep run).
 pub fn monotonic_ns() -> u64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: clock_gettime writes into the timespec we own.
-    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
-    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+    horton_lockstep::now_ns()
 }
 
 /// The environment variable holding the run's start (CLOCK_MONOTONIC ns), so

@@ -7,6 +7,8 @@
 
 mod clock;
 mod error;
+mod iceoryx_config;
+pub mod realtime;
 pub mod run_state;
 mod settings;
 mod topic;
@@ -14,9 +16,15 @@ mod wait;
 
 pub use clock::{RUN_START_ENV, monotonic_ns, run_start_ns};
 pub use error::BusError;
+/// The lockstep run's virtual clock (docs/ARCHITECTURE.md section 11).
+pub use horton_lockstep as lockstep;
+pub use iceoryx_config::{
+    ICEORYX_CONFIG_ENV, iceoryx_config, iceoryx_node_dir, iceoryx_prefix, private_locations,
+    write_iceoryx_config,
+};
 pub use settings::{TopicSettings, settings_for};
 pub use topic::{BusPublisher, BusSubscriber, Origin, TopicHandle, TopicSample};
-pub use wait::{Waiter, Wake, WakeFd};
+pub use wait::{Waiter, Wake, WakeFd, termination_requested};
 
 use iceoryx2::prelude::*;
 
@@ -40,8 +48,11 @@ fn quiet_iceoryx_logging() {
 /// (their nodes and the ports those held); how many dead nodes were cleared.
 /// Creating a node does this too; this is for a process that already has one.
 pub fn remove_dead_nodes() -> usize {
+    let Ok(config) = iceoryx_config() else {
+        return 0;
+    };
     let mut removed = 0;
-    let _ = Node::<Service>::list(Config::global_config(), |state| {
+    let _ = Node::<Service>::list(&config, |state| {
         if let NodeState::<Service>::Dead(view) = state
             && view.try_remove_stale_resources().is_ok()
         {
@@ -60,8 +71,11 @@ impl Bus {
         let name = NodeName::new(&format!("{process}@{namespace}")).map_err(|e| {
             BusError::new(format!("invalid node name {process}@{namespace}: {e:?}"))
         })?;
+        let config = iceoryx_config()?;
         let node = NodeBuilder::new()
             .name(&name)
+            // Per user: two users' stacks never share iceoryx2's files (iceoryx_config.rs).
+            .config(&config)
             // The WaitSet reports SIGINT/SIGTERM to the loop instead of the process dying.
             .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
             .create::<Service>()

@@ -18,6 +18,13 @@ pub enum Wake {
     Stop,
 }
 
+/// Whether SIGINT or SIGTERM came (for a loop that sleeps elsewhere than in
+/// a [`Waiter`], e.g. on the lockstep clock). The first call installs the
+/// handlers, so call it once before sleeping.
+pub fn termination_requested() -> bool {
+    SignalHandler::termination_requested()
+}
+
 /// A file descriptor (not owned) that a [`Waiter`] can sleep on.
 #[derive(Debug)]
 pub struct WakeFd(FileDescriptor);

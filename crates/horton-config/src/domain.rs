@@ -41,6 +41,7 @@ impl Config {
                 reading_c: u.reading_c,
                 sensor_lag_s: u.sensor_lag_s,
                 link_latency_s: u.link_latency_s,
+                rest_spread_c: u.rest_spread_c,
             },
             sensor_wire_s: sensor_frame_wire_s(self.robot.baud),
             command_wire_s: command_frame_wire_s(self.robot.baud),

@@ -149,6 +149,11 @@ pub struct UncertaintyConfig {
     /// Longest delivery delay of a frame beyond its wire time, each direction, s.
     #[serde(default)]
     pub link_latency_s: f64,
+    /// At rest the wires' true ambients, each against its model's T_a, lie
+    /// within this span (C): one room. Enables the supervisor's rest check
+    /// of the thermocouples against each other; absent: no check.
+    #[serde(default)]
+    pub rest_spread_c: Option<f64>,
 }
 
 fn default_pose_cmd_wait_s() -> f64 {
@@ -570,7 +575,20 @@ pub struct ServicePolicy {
     pub max_restarts: u32,
     #[serde(default = "default_window_s")]
     pub window_s: f64,
+    /// SCHED_FIFO priority (1-99) for the loop's services (driver,
+    /// supervisor, controller); none: normal scheduling. Where the user may
+    /// not (no root, CAP_SYS_NICE or rtprio limit) the service warns once
+    /// and runs normally.
+    #[serde(default)]
+    pub rt_priority: Option<u8>,
+    /// mlockall the service's memory (page faults cost milliseconds);
+    /// default: on when `rt_priority` is set.
+    #[serde(default)]
+    pub lock_memory: Option<bool>,
 }
+
+/// The services that may ask for real-time scheduling: the control loop's.
+pub const RT_SERVICES: [&str; 3] = ["driver", "supervisor", "controller"];
 
 fn default_backoff_s() -> f64 {
     0.05
@@ -593,7 +611,15 @@ impl ServicePolicy {
             backoff_max_s: default_backoff_max_s(),
             max_restarts: default_max_restarts(),
             window_s: default_window_s(),
+            rt_priority: None,
+            lock_memory: None,
         }
+    }
+
+    /// Whether the service locks its memory: `lock_memory`, else whenever
+    /// it runs at a real-time priority.
+    pub fn locks_memory(&self) -> bool {
+        self.lock_memory.unwrap_or(self.rt_priority.is_some())
     }
 }
 
@@ -612,6 +638,153 @@ pub struct ServicesConfig {
     pub trajectory: ServicePolicy,
     #[serde(default = "always")]
     pub logger: ServicePolicy,
+    /// Optional: the live Foxglove view (`horton-foxglove`).
+    #[serde(default)]
+    pub foxglove: FoxgloveService,
+    /// Optional: the Zenoh bridge (`horton-zenoh`).
+    #[serde(default)]
+    pub zenoh: ZenohService,
+}
+
+/// `[services.foxglove]`: the foxglove crate's WebSocket server, every topic
+/// with its JSON schema.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct FoxgloveService {
+    #[serde(default)]
+    pub enabled: bool,
+    /// host:port the WebSocket server listens on.
+    #[serde(default = "default_foxglove_address")]
+    pub address: String,
+    #[serde(default = "default_restart_always")]
+    pub restart: RestartPolicy,
+    #[serde(default = "default_backoff_s")]
+    pub backoff_s: f64,
+    #[serde(default = "default_backoff_max_s")]
+    pub backoff_max_s: f64,
+    #[serde(default = "default_max_restarts")]
+    pub max_restarts: u32,
+    #[serde(default = "default_window_s")]
+    pub window_s: f64,
+}
+
+fn default_foxglove_address() -> String {
+    "127.0.0.1:8765".to_string()
+}
+
+impl Default for FoxgloveService {
+    fn default() -> Self {
+        Self {
+            enabled: false,
+            address: default_foxglove_address(),
+            restart: RestartPolicy::Always,
+            backoff_s: default_backoff_s(),
+            backoff_max_s: default_backoff_max_s(),
+            max_restarts: default_max_restarts(),
+            window_s: default_window_s(),
+        }
+    }
+}
+
+impl FoxgloveService {
+    pub fn policy(&self) -> ServicePolicy {
+        ServicePolicy {
+            restart: self.restart,
+            backoff_s: self.backoff_s,
+            backoff_max_s: self.backoff_max_s,
+            max_restarts: self.max_restarts,
+            window_s: self.window_s,
+            rt_priority: None,
+            lock_memory: None,
+        }
+    }
+}
+
+/// `[services.zenoh]`: telemetry out on `<key_prefix>/<ns>/<topic>` with the
+/// contract's bytes; setpoints and pose commands in; never safe_cmd.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct ZenohService {
+    #[serde(default)]
+    pub enabled: bool,
+    /// "peer" or "client".
+    #[serde(default = "default_zenoh_mode")]
+    pub mode: String,
+    /// Zenoh endpoints to listen on, e.g. "tcp/127.0.0.1:7447".
+    #[serde(default = "default_zenoh_listen")]
+    pub listen: Vec<String>,
+    /// Zenoh endpoints to connect to.
+    #[serde(default)]
+    pub connect: Vec<String>,
+    /// The first segment of every key: `<key_prefix>/<ns>/<topic>`.
+    #[serde(default = "default_zenoh_key_prefix")]
+    pub key_prefix: String,
+    /// Take setpoints from remote publishers onto the local bus.
+    #[serde(default = "default_true")]
+    pub accept_setpoint: bool,
+    /// Take pose commands from remote publishers onto the local bus (the
+    /// local supervisor gates them like any other).
+    #[serde(default = "default_true")]
+    pub accept_pose_cmd: bool,
+    #[serde(default = "default_restart_always")]
+    pub restart: RestartPolicy,
+    #[serde(default = "default_backoff_s")]
+    pub backoff_s: f64,
+    #[serde(default = "default_backoff_max_s")]
+    pub backoff_max_s: f64,
+    #[serde(default = "default_max_restarts")]
+    pub max_restarts: u32,
+    #[serde(default = "default_window_s")]
+    pub window_s: f64,
+}
+
+fn default_zenoh_mode() -> String {
+    "peer".to_string()
+}
+fn default_zenoh_listen() -> Vec<String> {
+    vec!["tcp/127.0.0.1:7447".to_string()]
+}
+fn default_zenoh_key_prefix() -> String {
+    "horton".to_string()
+}
+fn default_true() -> bool {
+    true
+}
+fn default_restart_always() -> RestartPolicy {
+    RestartPolicy::Always
+}
+
+impl Default for ZenohService {
+    fn default() -> Self {
+        Self {
+            enabled: false,
+            mode: default_zenoh_mode(),
+            listen: default_zenoh_listen(),
+            connect: Vec::new(),
+            key_prefix: default_zenoh_key_prefix(),
+            accept_setpoint: true,
+            accept_pose_cmd: true,
+            restart: RestartPolicy::Always,
+            backoff_s: default_backoff_s(),
+            backoff_max_s: default_backoff_max_s(),
+            max_restarts: default_max_restarts(),
+            window_s: default_window_s(),
+        }
+    }
+}
+
+impl ZenohService {
+    pub fn policy(&self) -> ServicePolicy {
+        ServicePolicy {
+            restart: self.restart,
+            backoff_s: self.backoff_s,
+            backoff_max_s: self.backoff_max_s,
+            max_restarts: self.max_restarts,
+            window_s: self.window_s,
+            rt_priority: None,
+            lock_memory: None,
+        }
+    }
 }
 
 fn always() -> ServicePolicy {
@@ -630,6 +803,8 @@ impl Default for ServicesConfig {
             controller: on_failure(),
             trajectory: always(),
             logger: always(),
+            foxglove: FoxgloveService::default(),
+            zenoh: ZenohService::default(),
         }
     }
 }

@@ -129,6 +129,19 @@ pub fn check(c: &Config, file: &Path) -> Result<(), ConfigError> {
     if c.robot.baud == 0 {
         return Err(key_error(file, "robot.baud", "must be > 0"));
     }
+    if !(horton_protocol::PROTOCOL_VERSION_1..=horton_protocol::PROTOCOL_VERSION)
+        .contains(&c.robot.protocol_version)
+    {
+        return Err(key_error(
+            file,
+            "robot.protocol_version",
+            format!(
+                "must be 1 (no onboard bound) or 2 (the robot caps every duty itself with the \
+                 supervisor's models), not {}",
+                c.robot.protocol_version
+            ),
+        ));
+    }
     let frame_s = horton_protocol::sensor_frame_wire_s(c.robot.baud);
     if c.robot.period_s() < frame_s {
         return Err(key_error(
@@ -161,6 +174,9 @@ pub fn check(c: &Config, file: &Path) -> Result<(), ConfigError> {
         ("link_latency_s", u.link_latency_s),
     ] {
         non_negative(file, &format!("supervisor.uncertainty.{key}"), x)?;
+    }
+    if let Some(x) = u.rest_spread_c {
+        non_negative(file, "supervisor.uncertainty.rest_spread_c", x)?;
     }
     for (key, x) in [("a2_rel", u.a2_rel), ("tau_rel", u.tau_rel)] {
         if x >= 1.0 {
@@ -422,7 +438,16 @@ pub fn check(c: &Config, file: &Path) -> Result<(), ConfigError> {
         }
     }
 
-    for (name, p) in c.services.iter() {
+    // The six core services and the two optional ones share the restart keys.
+    let extras = [
+        ("foxglove", c.services.foxglove.policy()),
+        ("zenoh", c.services.zenoh.policy()),
+    ];
+    let policies = c
+        .services
+        .iter()
+        .chain(extras.iter().map(|(name, p)| (*name, p)));
+    for (name, p) in policies {
         positive(file, &format!("services.{name}.backoff_s"), p.backoff_s)?;
         positive(
             file,
@@ -430,6 +455,66 @@ pub fn check(c: &Config, file: &Path) -> Result<(), ConfigError> {
             p.backoff_max_s,
         )?;
         positive(file, &format!("services.{name}.window_s"), p.window_s)?;
+        if let Some(priority) = p.rt_priority {
+            if !crate::schema::RT_SERVICES.contains(&name) {
+                return Err(key_error(
+                    file,
+                    format!("services.{name}.rt_priority"),
+                    format!(
+                        "real-time scheduling is for the control loop's services only: {}",
+                        crate::schema::RT_SERVICES.join(", ")
+                    ),
+                ));
+            }
+            if !(1..=99).contains(&priority) {
+                return Err(key_error(
+                    file,
+                    format!("services.{name}.rt_priority"),
+                    format!("{priority}: a SCHED_FIFO priority is 1 to 99"),
+                ));
+            }
+        }
+    }
+    if c.services
+        .foxglove
+        .address
+        .parse::<std::net::SocketAddr>()
+        .is_err()
+    {
+        return Err(key_error(
+            file,
+            "services.foxglove.address",
+            format!(
+                "{:?} is not a host:port address (e.g. \"127.0.0.1:8765\")",
+                c.services.foxglove.address
+            ),
+        ));
+    }
+    let z = &c.services.zenoh;
+    if z.mode != "peer" && z.mode != "client" {
+        return Err(key_error(
+            file,
+            "services.zenoh.mode",
+            format!("{:?}: must be \"peer\" or \"client\"", z.mode),
+        ));
+    }
+    for (key, endpoints) in [("listen", &z.listen), ("connect", &z.connect)] {
+        for (i, e) in endpoints.iter().enumerate() {
+            if !e.contains('/') {
+                return Err(key_error(
+                    file,
+                    format!("services.zenoh.{key}[{i}]"),
+                    format!("{e:?} is not a Zenoh endpoint (e.g. \"tcp/127.0.0.1:7447\")"),
+                ));
+            }
+        }
+    }
+    if z.key_prefix.is_empty() || z.key_prefix.contains(['*', '$', '#', '?']) {
+        return Err(key_error(
+            file,
+            "services.zenoh.key_prefix",
+            format!("{:?}: must be a plain, non-empty key segment", z.key_prefix),
+        ));
     }
     Ok(())
 }

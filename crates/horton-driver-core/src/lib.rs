@@ -26,8 +26,10 @@ use cycles::{Cycles, Refusal};
 use horton_config::{AngleRule, Config};
 use horton_msgs::{DriverStats, SafeCommand, SensorSample};
 use horton_protocol::{
-    CommandFrame, Decoder, DecoderStats, Hello, HostFrame, RobotFrame, SensorFrame, WireFrame,
+    CommandFrame, Decoder, DecoderStats, Hello, HostFrame, ModelFrame, PROTOCOL_VERSION_1,
+    RobotFrame, SENSOR_MODEL_HELD_BIT, SensorFrame, write_wire_with_version,
 };
+use horton_safety::{SupervisorLimits, ThermalModel};
 pub use trust::{Publisher, SafeSource, Verdict};
 
 /// What the driver needs from the config, in the units it works in.
@@ -45,6 +47,12 @@ pub struct Settings {
     pub clock_drift_max_ppm: f64,
     pub clock_jump_max_ns: u64,
     pub angle: AngleRule,
+    /// Protocol 2's model frame is built from these (the supervisor's models
+    /// as fitted and its limits) at the period the robot's hello states.
+    pub onboard: Option<(
+        Box<[ThermalModel; horton_msgs::SMA_COUNT]>,
+        SupervisorLimits,
+    )>,
 }
 
 fn ns(s: f64) -> u64 {
@@ -65,6 +73,8 @@ impl Settings {
             clock_drift_max_ppm: c.driver.clock_drift_max_ppm,
             clock_jump_max_ns: ns(c.driver.clock_jump_max_s),
             angle: c.robot.angle,
+            onboard: (c.robot.protocol_version > PROTOCOL_VERSION_1)
+                .then(|| (Box::new(c.thermal_models()), c.supervisor_limits())),
         }
     }
 }
@@ -158,16 +168,22 @@ pub struct Driver {
     said_retrying: bool,
     stats: DriverStats,
     counters: Counters,
+    /// Protocol 2: the model frame of this connection, when it was last
+    /// sent, and whether the robot has said it holds one.
+    model: Option<Box<ModelFrame>>,
+    model_sent_ns: u64,
+    model_held: bool,
 }
 
 impl Driver {
     /// A driver that opens its port at once.
     pub fn new(settings: Settings) -> Self {
+        let version = settings.protocol_version;
         Self {
             clock: ClockMap::new(settings.clock_drift_max_ppm, settings.clock_jump_max_ns),
             settings,
             link: Link::Closed { retry_at_ns: 0 },
-            decoder: Decoder::new(),
+            decoder: Decoder::with_version(version),
             decoder_totals: [0; 4],
             cycles: Cycles::default(),
             source: SafeSource::default(),
@@ -178,7 +194,16 @@ impl Driver {
             said_retrying: false,
             stats: DriverStats::default(),
             counters: Counters::default(),
+            model: None,
+            model_sent_ns: 0,
+            model_held: false,
         }
+    }
+
+    /// Protocol 2: whether the robot's last sensor frame said it holds the
+    /// model frame (its own bound armed; it drives nothing without it).
+    pub fn robot_holds_model(&self) -> bool {
+        self.model_held
     }
 
     pub fn link(&self) -> Link {
@@ -225,7 +250,7 @@ impl Driver {
 
     /// The port is open (anything buffered before was discarded): ask for a hello.
     pub fn on_port_opened(&mut self, now_ns: u64, out: &mut Outbox) {
-        self.decoder = Decoder::new();
+        self.decoder = Decoder::with_version(self.settings.protocol_version);
         self.link = Link::Hello {
             deadline_ns: now_ns + self.settings.hello_timeout_ns,
             next_request_ns: now_ns,
@@ -257,6 +282,7 @@ impl Driver {
                     }
                 },
                 (Link::Up, RobotFrame::Sensor(f)) => {
+                    self.check_model_held(now_ns, &f, out);
                     if let Err(fault) = self.on_sensor(now_ns, &f, out) {
                         self.counters.clock_faults += 1;
                         self.write(HostFrame::Command(CommandFrame::zero(self.cmd_seq)), out);
@@ -278,6 +304,8 @@ impl Driver {
                     self.clock.reset();
                     self.cycles.reset_connection();
                     out.events.push(Event::Rebooted);
+                    // It lost its model frame with its RAM.
+                    self.send_model(now_ns, out);
                 }
                 // Sensor frames before the hello, and anything while closed.
                 _ => {}
@@ -326,9 +354,9 @@ impl Driver {
             } => {
                 if now_ns >= deadline_ns {
                     if let Some(v) = self.decoder.stats().last_bad_version {
-                        out.events.push(Event::Refused(format!(
-                            "the robot speaks protocol version {v}, the config expects {}",
-                            self.settings.protocol_version
+                        out.events.push(Event::Refused(version_refusal(
+                            v,
+                            self.settings.protocol_version,
                         )));
                         self.close(now_ns, out);
                     } else {
@@ -437,10 +465,7 @@ impl Driver {
     fn check_hello(&self, h: &Hello) -> Result<(), String> {
         let s = &self.settings;
         if h.protocol_version != s.protocol_version {
-            return Err(format!(
-                "the robot speaks protocol version {}, the config expects {}",
-                h.protocol_version, s.protocol_version
-            ));
+            return Err(version_refusal(h.protocol_version, s.protocol_version));
         }
         if usize::from(h.sma_count) != horton_msgs::SMA_COUNT
             || usize::from(h.limb_count) != horton_msgs::LIMB_COUNT
@@ -464,6 +489,19 @@ impl Driver {
     }
 
     fn connect(&mut self, now_ns: u64, h: &Hello, out: &mut Outbox) {
+        if let Some((models, limits)) = &self.settings.onboard {
+            let Some(frame) = ModelFrame::from_supervisor(models, limits, h.period_ms) else {
+                out.events.push(Event::Refused(format!(
+                    "cannot build protocol 2's model frame for a {} ms period from the \
+                     supervisor's models (a wire model has no first-order reading, or a \
+                     number is not finite)",
+                    h.period_ms
+                )));
+                self.close(now_ns, out);
+                return;
+            };
+            self.model = Some(Box::new(frame));
+        }
         self.link = Link::Up;
         self.clock.reset();
         self.cycles.reset_connection();
@@ -474,10 +512,32 @@ impl Driver {
             hold_ms: h.hold_ms,
             period_ms: h.period_ms,
         });
+        self.model_held = false;
+        self.send_model(now_ns, out);
+    }
+
+    /// Protocol 2: the model frame, right after the hello and whenever the
+    /// robot says it lacks one (rebooted, or the frame was lost), at most
+    /// once per hello retry interval.
+    fn send_model(&mut self, now_ns: u64, out: &mut Outbox) {
+        if let Some(m) = self.model.clone() {
+            self.write(HostFrame::Model(m), out);
+            self.model_sent_ns = now_ns;
+        }
+    }
+
+    fn check_model_held(&mut self, now_ns: u64, f: &SensorFrame, out: &mut Outbox) {
+        if self.model.is_none() {
+            return;
+        }
+        self.model_held = f.valid & SENSOR_MODEL_HELD_BIT != 0;
+        if !self.model_held && now_ns >= self.model_sent_ns + self.settings.hello_retry_ns {
+            self.send_model(now_ns, out);
+        }
     }
 
     fn write(&mut self, frame: HostFrame, out: &mut Outbox) {
-        frame.write_wire(&mut out.tx);
+        write_wire_with_version(&frame, self.settings.protocol_version, &mut out.tx);
         if matches!(frame, HostFrame::Command(_)) {
             self.cmd_seq = self.cmd_seq.wrapping_add(1);
         }
@@ -515,6 +575,19 @@ impl Driver {
         self.clock.reset();
         self.close(now_ns, out);
     }
+}
+
+/// Why a robot of protocol `robot` is refused by a config of `config`.
+fn version_refusal(robot: u8, config: u8) -> String {
+    let hint = match (robot, config) {
+        (1, 2) => {
+            "; it has no onboard bound (protocol 2's model frame): update its firmware, or set \
+             robot.protocol_version = 1 to drive it with the supervisor alone"
+        }
+        (2, 1) => "; set robot.protocol_version = 2 (it then gets the model frame)",
+        _ => "",
+    };
+    format!("the robot speaks protocol version {robot}, the config expects {config}{hint}")
 }
 
 /// frames ok, bad CRC, malformed (incl. oversize and bad version), dropped bytes.

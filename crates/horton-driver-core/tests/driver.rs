@@ -31,7 +31,119 @@ fn settings() -> Settings {
         clock_drift_max_ppm: 5000.0,
         clock_jump_max_ns: 5 * MS,
         angle: AngleRule::ConstantCurvature,
+        onboard: None,
     }
+}
+
+/// Protocol 2 with the supervisor's models: the driver sends the model frame.
+fn settings_with_model() -> Settings {
+    let m = horton_safety::ThermalModel::from_physical(3.0, 25.0, 160.0, 0.01);
+    Settings {
+        onboard: Some((
+            Box::new([m; SMA_COUNT]),
+            horton_safety::SupervisorLimits::default(),
+        )),
+        ..settings()
+    }
+}
+
+fn sensor_with_model_bit(seq: u32, mcu_time_us: u32, held: bool) -> Vec<u8> {
+    let mut f =
+        SensorFrame::from_readings(seq, mcu_time_us, &[30.0; SMA_COUNT], &[0.0; LIMB_COUNT]);
+    if held {
+        f.valid |= horton_protocol::SENSOR_MODEL_HELD_BIT;
+    }
+    RobotFrame::Sensor(f).to_wire()
+}
+
+fn models_in(tx: &[u8]) -> Vec<horton_protocol::ModelFrame> {
+    host_frames(tx)
+        .into_iter()
+        .filter_map(|f| match f {
+            HostFrame::Model(m) => Some(*m),
+            _ => None,
+        })
+        .collect()
+}
+
+#[test]
+fn protocol_2_sends_the_model_frame_after_the_hello_and_again_until_the_robot_holds_it() {
+    let mut d = Driver::new(settings_with_model());
+    let mut out = Outbox::default();
+    d.on_port_opened(0, &mut out);
+    out.clear();
+    d.on_bytes(MS, &hello(20), &mut out);
+    let sent = models_in(&out.tx);
+    assert_eq!(sent.len(), 1, "one model frame right after the hello");
+    // Built at the robot's period (10 ms in its hello): a 20 ms horizon.
+    assert_eq!(sent[0].horizon_ms, 20);
+    let want = horton_protocol::ModelFrame::from_supervisor(
+        &[horton_safety::ThermalModel::from_physical(3.0, 25.0, 160.0, 0.01); SMA_COUNT],
+        &horton_safety::SupervisorLimits::default(),
+        10,
+    )
+    .unwrap();
+    assert_eq!(sent[0], want);
+    out.clear();
+    // A sensor frame without bit 15 within the retry interval: no resend yet.
+    d.on_bytes(100 * MS, &sensor_with_model_bit(0, 0, false), &mut out);
+    assert!(models_in(&out.tx).is_empty());
+    assert!(!d.robot_holds_model());
+    // Past it (200 ms): sent again.
+    d.on_bytes(
+        201 * MS,
+        &sensor_with_model_bit(1, 100_000, false),
+        &mut out,
+    );
+    assert_eq!(models_in(&out.tx).len(), 1, "resent");
+    out.clear();
+    // The robot says it holds it: nothing more.
+    d.on_bytes(500 * MS, &sensor_with_model_bit(2, 400_000, true), &mut out);
+    assert!(d.robot_holds_model());
+    assert!(models_in(&out.tx).is_empty());
+    // A reboot loses it: sent at once.
+    d.on_bytes(600 * MS, &hello(20), &mut out);
+    assert!(out.events.contains(&Event::Rebooted));
+    assert_eq!(models_in(&out.tx).len(), 1, "sent again after the reboot");
+}
+
+#[test]
+fn a_version_1_robot_is_refused_by_a_version_2_config_with_the_way_out() {
+    let mut d = Driver::new(settings_with_model());
+    let mut out = Outbox::default();
+    d.on_port_opened(0, &mut out);
+    let mut wire = Vec::new();
+    horton_protocol::write_wire_with_version(&RobotFrame::Hello(Hello::new(20, 10)), 1, &mut wire);
+    d.on_bytes(MS, &wire, &mut out);
+    d.advance_to(1000 * MS, &mut out);
+    assert!(
+        matches!(&out.events[..], [Event::Refused(why)]
+            if why.contains("version 1") && why.contains("robot.protocol_version = 1")),
+        "{:?}",
+        out.events
+    );
+}
+
+#[test]
+fn a_version_1_config_drives_a_version_1_robot_without_a_model_frame() {
+    let mut d = Driver::new(Settings {
+        protocol_version: 1,
+        ..settings()
+    });
+    let mut out = Outbox::default();
+    d.on_port_opened(0, &mut out);
+    let mut wire = Vec::new();
+    let mut h = Hello::new(20, 10);
+    h.protocol_version = 1;
+    horton_protocol::write_wire_with_version(&RobotFrame::Hello(h), 1, &mut wire);
+    d.on_bytes(MS, &wire, &mut out);
+    assert_eq!(d.link(), Link::Up, "{:?}", out.events);
+    // Everything it wrote carries version byte 1, and no model frame.
+    let mut dec = Decoder::<HostFrame>::with_version(1);
+    let mut frames = Vec::new();
+    dec.feed(&out.tx, |f| frames.push(f));
+    assert_eq!(frames, [HostFrame::HelloRequest]);
+    assert_eq!(dec.stats().rejected(), 0);
 }
 
 fn hello(hold_ms: u16) -> Vec<u8> {

@@ -91,3 +91,13 @@ impl Payload for CommandFrame {
         Some(Self { seq, duty_counts })
     }
 }
+
+impl Payload for crate::onboard::ModelFrame {
+    fn encode_payload(&self, out: &mut Vec<u8>) {
+        put((self.horizon_ms, self.floats()), out);
+    }
+    fn decode_payload(bytes: &[u8]) -> Option<Self> {
+        let (horizon_ms, floats) = get(bytes)?;
+        Some(Self::from_parts(horizon_ms, floats))
+    }
+}

@@ -2,7 +2,8 @@
 
 use std::collections::VecDeque;
 
-use crate::wire::{DELIMITER, FrameError, WireFrame, decode_frame_with};
+use crate::frames::PROTOCOL_VERSION;
+use crate::wire::{DELIMITER, FrameError, WireFrame, decode_frame_versioned};
 
 /// What the decoder has seen. Every run of bytes that ends at a delimiter
 /// and is not empty lands in exactly one of `frames_ok`, `bad_crc`,
@@ -69,6 +70,8 @@ pub struct Decoder<F: WireFrame> {
     scratch: Vec<u8>,
     ready: VecDeque<F>,
     stats: DecoderStats,
+    /// The version byte a frame must carry (others are `bad_version`).
+    version: u8,
 }
 
 impl<F: WireFrame> Default for Decoder<F> {
@@ -80,7 +83,14 @@ impl<F: WireFrame> Default for Decoder<F> {
 impl<F: WireFrame> Decoder<F> {
     /// A decoder that takes the first byte it sees as the start of a frame.
     pub fn new() -> Self {
+        Self::with_version(PROTOCOL_VERSION)
+    }
+
+    /// [`Decoder::new`] for frames of protocol `version` (1 or 2, see
+    /// PROTOCOL.md "Versions").
+    pub fn with_version(version: u8) -> Self {
         Self {
+            version,
             run: Vec::with_capacity(F::MAX_ENCODED_BYTES),
             skip: None,
             skipped: 0,
@@ -151,7 +161,7 @@ impl<F: WireFrame> Decoder<F> {
             Some(Skip::Oversize) => self.reject(FrameError::Oversize, self.skipped),
             Some(Skip::Resync) => self.stats.dropped_bytes += self.skipped as u64,
             None if self.run.is_empty() => {}
-            None => match decode_frame_with::<F>(&self.run, &mut self.scratch) {
+            None => match decode_frame_versioned::<F>(&self.run, self.version, &mut self.scratch) {
                 Ok(frame) => {
                     self.stats.frames_ok += 1;
                     self.ready.push_back(frame);

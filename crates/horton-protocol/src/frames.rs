@@ -9,7 +9,10 @@ use crate::fixed_point::{
 };
 
 /// The version byte every frame starts with. A layout change bumps it.
-pub const PROTOCOL_VERSION: u8 = 1;
+/// Version 2 adds the model frame (the robot's own bound) to version 1.
+pub const PROTOCOL_VERSION: u8 = 2;
+/// The first version: no model frame, the robot caps nothing itself.
+pub const PROTOCOL_VERSION_1: u8 = 1;
 
 /// Frame type codes (byte 1 of every frame). The high bit is the direction:
 /// clear for robot -> host, set for host -> robot.
@@ -22,6 +25,8 @@ pub mod frame_type {
     pub const HELLO_REQUEST: u8 = 0x81;
     /// Host -> robot: [`CommandFrame`](crate::CommandFrame).
     pub const COMMAND: u8 = 0x82;
+    /// Host -> robot, version 2: [`ModelFrame`](crate::ModelFrame).
+    pub const MODEL: u8 = 0x83;
 }
 
 /// Payload bytes of each frame kind (fixed; see PROTOCOL.md).
@@ -29,6 +34,11 @@ pub const HELLO_PAYLOAD_BYTES: usize = 1 + 1 + 1 + 2 + 2;
 pub const SENSOR_PAYLOAD_BYTES: usize = 4 + 4 + 2 * SMA_COUNT + 2 * LIMB_COUNT + 2;
 pub const HELLO_REQUEST_PAYLOAD_BYTES: usize = 0;
 pub const COMMAND_PAYLOAD_BYTES: usize = 4 + 2 * SMA_COUNT;
+pub const MODEL_PAYLOAD_BYTES: usize = 2 + 4 * crate::onboard::WIRE_BOUND_FLOATS * SMA_COUNT;
+
+/// `SensorFrame::valid` bit 15 in version 2: the robot holds a valid model
+/// frame (its own bound is armed). Clear: it holds every output at zero.
+pub const SENSOR_MODEL_HELD_BIT: u16 = 1 << 15;
 
 /// Robot -> host, sent when the robot boots and in answer to a hello request.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -193,10 +203,12 @@ pub enum RobotFrame {
 }
 
 /// What the host sends; decoded on the robot side by `Decoder<HostFrame>`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq)]
 pub enum HostFrame {
     HelloRequest,
     Command(CommandFrame),
+    /// Version 2 only: the robot's own bound (boxed: 20x a command's size).
+    Model(Box<crate::onboard::ModelFrame>),
 }
 
 #[cfg(test)]

@@ -22,6 +22,7 @@ mod decoder;
 mod fixed_point;
 mod frames;
 mod link;
+pub mod onboard;
 mod wire;
 
 pub use checksum::{CRC_BYTES, crc32};
@@ -33,15 +34,17 @@ pub use fixed_point::{
 };
 pub use frames::{
     COMMAND_PAYLOAD_BYTES, CommandFrame, HELLO_PAYLOAD_BYTES, HELLO_REQUEST_PAYLOAD_BYTES, Hello,
-    HostFrame, PROTOCOL_VERSION, RobotFrame, SENSOR_PAYLOAD_BYTES, SENSOR_VALID_MASK, SensorFrame,
-    frame_type, limb_alpha_valid_bit, wire_temp_valid_bit,
+    HostFrame, MODEL_PAYLOAD_BYTES, PROTOCOL_VERSION, PROTOCOL_VERSION_1, RobotFrame,
+    SENSOR_MODEL_HELD_BIT, SENSOR_PAYLOAD_BYTES, SENSOR_VALID_MASK, SensorFrame, frame_type,
+    limb_alpha_valid_bit, wire_temp_valid_bit,
 };
 pub use link::{
     COMMAND_FRAME_MAX_WIRE_BYTES, HELLO_FRAME_MAX_WIRE_BYTES, HELLO_REQUEST_FRAME_MAX_WIRE_BYTES,
-    SENSOR_FRAME_MAX_WIRE_BYTES, UART_BITS_PER_BYTE, bytes_per_period, bytes_per_s,
-    command_frame_wire_s, min_period_s, round_trip_wire_s, sensor_frame_wire_s,
+    MODEL_FRAME_MAX_WIRE_BYTES, SENSOR_FRAME_MAX_WIRE_BYTES, UART_BITS_PER_BYTE, bytes_per_period,
+    bytes_per_s, command_frame_wire_s, min_period_s, round_trip_wire_s, sensor_frame_wire_s,
 };
+pub use onboard::{ModelFrame, WireBound};
 pub use wire::{
-    DELIMITER, FrameError, HEADER_BYTES, WireFrame, decode_frame, decode_frame_with, wire_bytes,
-    write_wire_with_version,
+    DELIMITER, FrameError, HEADER_BYTES, WireFrame, decode_frame, decode_frame_versioned,
+    decode_frame_with, wire_bytes, write_wire_with_version,
 };

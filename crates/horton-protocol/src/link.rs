@@ -1,7 +1,8 @@
 //! Frame sizes on the wire and the loop periods they allow.
 
 use crate::frames::{
-    COMMAND_PAYLOAD_BYTES, HELLO_PAYLOAD_BYTES, HELLO_REQUEST_PAYLOAD_BYTES, SENSOR_PAYLOAD_BYTES,
+    COMMAND_PAYLOAD_BYTES, HELLO_PAYLOAD_BYTES, HELLO_REQUEST_PAYLOAD_BYTES, MODEL_PAYLOAD_BYTES,
+    SENSOR_PAYLOAD_BYTES,
 };
 use crate::wire::wire_bytes;
 
@@ -12,6 +13,8 @@ pub const HELLO_FRAME_MAX_WIRE_BYTES: usize = wire_bytes(HELLO_PAYLOAD_BYTES);
 pub const SENSOR_FRAME_MAX_WIRE_BYTES: usize = wire_bytes(SENSOR_PAYLOAD_BYTES);
 pub const HELLO_REQUEST_FRAME_MAX_WIRE_BYTES: usize = wire_bytes(HELLO_REQUEST_PAYLOAD_BYTES);
 pub const COMMAND_FRAME_MAX_WIRE_BYTES: usize = wire_bytes(COMMAND_PAYLOAD_BYTES);
+/// Version 2's model frame, sent once per connection.
+pub const MODEL_FRAME_MAX_WIRE_BYTES: usize = wire_bytes(MODEL_PAYLOAD_BYTES);
 
 /// UART bits per byte at 8N1: start, 8 data, stop.
 pub const UART_BITS_PER_BYTE: u32 = 10;

@@ -9,7 +9,8 @@ use crate::codec::Payload;
 use crate::fixed_point::DUTY_FULL_SCALE;
 use crate::frames::{
     COMMAND_PAYLOAD_BYTES, CommandFrame, HELLO_PAYLOAD_BYTES, HELLO_REQUEST_PAYLOAD_BYTES, Hello,
-    HostFrame, PROTOCOL_VERSION, RobotFrame, SENSOR_PAYLOAD_BYTES, SensorFrame, frame_type,
+    HostFrame, MODEL_PAYLOAD_BYTES, PROTOCOL_VERSION, RobotFrame, SENSOR_PAYLOAD_BYTES,
+    SensorFrame, frame_type,
 };
 
 /// Ends every frame on the wire; COBS guarantees it appears nowhere else.
@@ -72,7 +73,7 @@ pub enum FrameError {
     Malformed,
     /// The CRC does not match.
     BadCrc,
-    /// The CRC matches but the version byte is not [`PROTOCOL_VERSION`].
+    /// The CRC matches but the version byte is not the expected one.
     BadVersion(u8),
 }
 
@@ -83,7 +84,7 @@ impl fmt::Display for FrameError {
             FrameError::Malformed => write!(f, "malformed frame"),
             FrameError::BadCrc => write!(f, "CRC mismatch"),
             FrameError::BadVersion(v) => {
-                write!(f, "protocol version {v}, expected {PROTOCOL_VERSION}")
+                write!(f, "protocol version {v}, not the one expected")
             }
         }
     }
@@ -95,6 +96,15 @@ impl std::error::Error for FrameError {}
 /// for the unstuffed bytes so that a decoder loop does not allocate.
 pub fn decode_frame_with<F: WireFrame>(
     encoded: &[u8],
+    scratch: &mut Vec<u8>,
+) -> Result<F, FrameError> {
+    decode_frame_versioned(encoded, PROTOCOL_VERSION, scratch)
+}
+
+/// [`decode_frame_with`] for frames of protocol `version`.
+pub fn decode_frame_versioned<F: WireFrame>(
+    encoded: &[u8],
+    version: u8,
     scratch: &mut Vec<u8>,
 ) -> Result<F, FrameError> {
     if encoded.len() > F::MAX_ENCODED_BYTES {
@@ -111,7 +121,7 @@ pub fn decode_frame_with<F: WireFrame>(
     if crc32(body) != crc {
         return Err(FrameError::BadCrc);
     }
-    if body[0] != PROTOCOL_VERSION {
+    if body[0] != version {
         return Err(FrameError::BadVersion(body[0]));
     }
     F::decode_payload(body[1], &body[HEADER_BYTES..]).ok_or(FrameError::Malformed)
@@ -151,19 +161,23 @@ impl WireFrame for RobotFrame {
 }
 
 impl WireFrame for HostFrame {
-    const MAX_ENCODED_BYTES: usize =
-        wire_bytes(max(HELLO_REQUEST_PAYLOAD_BYTES, COMMAND_PAYLOAD_BYTES)) - 1;
+    const MAX_ENCODED_BYTES: usize = wire_bytes(max(
+        HELLO_REQUEST_PAYLOAD_BYTES,
+        max(COMMAND_PAYLOAD_BYTES, MODEL_PAYLOAD_BYTES),
+    )) - 1;
 
     fn frame_type(&self) -> u8 {
         match self {
             HostFrame::HelloRequest => frame_type::HELLO_REQUEST,
             HostFrame::Command(_) => frame_type::COMMAND,
+            HostFrame::Model(_) => frame_type::MODEL,
         }
     }
     fn encode_payload(&self, out: &mut Vec<u8>) {
         match self {
             HostFrame::HelloRequest => {}
             HostFrame::Command(c) => c.encode_payload(out),
+            HostFrame::Model(m) => m.encode_payload(out),
         }
     }
     fn decode_payload(ty: u8, payload: &[u8]) -> Option<Self> {
@@ -174,6 +188,9 @@ impl WireFrame for HostFrame {
                 // the frame rather than guess a duty.
                 .filter(|c| c.duty_counts.iter().all(|&n| n <= DUTY_FULL_SCALE))
                 .map(HostFrame::Command),
+            frame_type::MODEL => crate::onboard::ModelFrame::decode_payload(payload)
+                .filter(|m| m.is_usable())
+                .map(|m| HostFrame::Model(Box::new(m))),
             _ => None,
         }
     }

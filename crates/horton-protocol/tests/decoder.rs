@@ -51,15 +51,27 @@ fn the_raw_helper_matches_the_encoder() {
 #[test]
 fn another_version_is_counted_apart_and_named() {
     let mut stream = Vec::new();
-    write_wire_with_version(&sensor(1), 2, &mut stream);
+    write_wire_with_version(&sensor(1), 1, &mut stream);
     let bad_len = stream.len() - 1;
     stream.extend(sensor(2).to_wire());
     let (got, stats) = decode::<RobotFrame>(&stream);
     assert_eq!(got, [sensor(2)]);
     assert_eq!(stats.bad_version, 1);
-    assert_eq!(stats.last_bad_version, Some(2));
+    assert_eq!(stats.last_bad_version, Some(1));
     assert_eq!(stats.bad_crc + stats.malformed + stats.oversize, 0);
     assert_eq!(stats.dropped_bytes, bad_len as u64);
+}
+
+#[test]
+fn a_version_1_decoder_takes_version_1_frames_only() {
+    let mut stream = Vec::new();
+    write_wire_with_version(&sensor(1), 1, &mut stream);
+    stream.extend(sensor(2).to_wire());
+    let mut d = Decoder::<RobotFrame>::with_version(1);
+    let mut got = Vec::new();
+    d.feed(&stream, |f| got.push(f));
+    assert_eq!(got, [sensor(1)]);
+    assert_eq!(d.stats().last_bad_version, Some(PROTOCOL_VERSION));
 }
 
 #[test]
@@ -160,9 +172,9 @@ fn oversize_runs_are_dropped_whole_and_the_next_frame_survives() {
     assert_eq!((at_bound.oversize, at_bound.rejected()), (0, 1));
     let (_, over) = decode::<RobotFrame>(&[&[0x55u8; 48][..], &[0]].concat());
     assert_eq!((over.oversize, over.rejected()), (1, 1));
-    // The host -> robot bound is the command frame's.
-    assert_eq!(<HostFrame as WireFrame>::MAX_ENCODED_BYTES, 31);
-    let (_, host_over) = decode::<HostFrame>(&[&[0x55u8; 32][..], &[0]].concat());
+    // The host -> robot bound is the model frame's.
+    assert_eq!(<HostFrame as WireFrame>::MAX_ENCODED_BYTES, 209);
+    let (_, host_over) = decode::<HostFrame>(&[&[0x55u8; 210][..], &[0]].concat());
     assert_eq!(host_over.oversize, 1);
 }
 

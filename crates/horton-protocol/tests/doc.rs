@@ -6,9 +6,10 @@ mod common;
 use horton_protocol::{
     COMMAND_FRAME_MAX_WIRE_BYTES, COMMAND_PAYLOAD_BYTES, CommandFrame, HELLO_FRAME_MAX_WIRE_BYTES,
     HELLO_PAYLOAD_BYTES, HELLO_REQUEST_FRAME_MAX_WIRE_BYTES, HELLO_REQUEST_PAYLOAD_BYTES, Hello,
-    HostFrame, PROTOCOL_VERSION, RobotFrame, SENSOR_FRAME_MAX_WIRE_BYTES, SENSOR_PAYLOAD_BYTES,
-    SensorFrame, WireFrame, bytes_per_period, bytes_per_s, cobs, command_frame_wire_s, crc32,
-    frame_type, min_period_s, round_trip_wire_s, sensor_frame_wire_s,
+    HostFrame, MODEL_FRAME_MAX_WIRE_BYTES, MODEL_PAYLOAD_BYTES, ModelFrame, PROTOCOL_VERSION,
+    RobotFrame, SENSOR_FRAME_MAX_WIRE_BYTES, SENSOR_PAYLOAD_BYTES, SensorFrame, WireBound,
+    WireFrame, bytes_per_period, bytes_per_s, cobs, command_frame_wire_s, crc32, frame_type,
+    min_period_s, round_trip_wire_s, sensor_frame_wire_s,
 };
 use proptest::prelude::*;
 
@@ -28,6 +29,21 @@ fn vectors(block: usize) -> Vec<(String, Vec<u8>)> {
             (name.trim().to_string(), bytes)
         })
         .collect()
+}
+
+/// The model vector: horizon 20 ms, wire i with `switch_c` 25 + i, hot
+/// line 20 - 0.25 T, cold line 30 - 0.5 T.
+fn documented_model() -> ModelFrame {
+    ModelFrame {
+        horizon_ms: 20,
+        wires: std::array::from_fn(|i| WireBound {
+            switch_c: 25.0 + i as f32,
+            hot_k0: 20.0,
+            hot_k1: 0.25,
+            cold_k0: 30.0,
+            cold_k1: 0.5,
+        }),
+    }
 }
 
 fn documented_frames() -> Vec<(&'static str, Vec<u8>)> {
@@ -57,6 +73,10 @@ fn documented_frames() -> Vec<(&'static str, Vec<u8>)> {
         ("sensor", RobotFrame::Sensor(sensor).to_wire()),
         ("hello_request", HostFrame::HelloRequest.to_wire()),
         ("command", HostFrame::Command(cmd).to_wire()),
+        (
+            "model",
+            HostFrame::Model(Box::new(documented_model())).to_wire(),
+        ),
     ]
 }
 
@@ -105,7 +125,7 @@ proptest! {
     fn sensor_layout_matches_the_table(s in common::sensor()) {
         let raw = raw_of(&RobotFrame::Sensor(s));
         prop_assert_eq!(raw.len(), 2 + SENSOR_PAYLOAD_BYTES + 4);
-        prop_assert_eq!(raw[0], 0x01);
+        prop_assert_eq!(raw[0], PROTOCOL_VERSION);
         prop_assert_eq!(raw[1], 0x02);
         let p = &raw[2..];
         prop_assert_eq!(le32(p, 0), s.seq);
@@ -156,11 +176,31 @@ proptest! {
         let want_h = match h {
             HostFrame::HelloRequest => HELLO_REQUEST_FRAME_MAX_WIRE_BYTES,
             HostFrame::Command(_) => COMMAND_FRAME_MAX_WIRE_BYTES,
+            HostFrame::Model(_) => MODEL_FRAME_MAX_WIRE_BYTES,
         };
         prop_assert_eq!(r.to_wire().len(), want_r);
         prop_assert_eq!(h.to_wire().len(), want_h);
         prop_assert_eq!(<RobotFrame as WireFrame>::MAX_ENCODED_BYTES + 1, SENSOR_FRAME_MAX_WIRE_BYTES);
-        prop_assert_eq!(<HostFrame as WireFrame>::MAX_ENCODED_BYTES + 1, COMMAND_FRAME_MAX_WIRE_BYTES);
+        prop_assert_eq!(<HostFrame as WireFrame>::MAX_ENCODED_BYTES + 1, MODEL_FRAME_MAX_WIRE_BYTES);
+    }
+}
+
+#[test]
+fn model_layout_matches_the_table() {
+    let m = documented_model();
+    let raw = raw_of(&HostFrame::Model(Box::new(m)));
+    assert_eq!(raw.len(), 2 + MODEL_PAYLOAD_BYTES + 4);
+    assert_eq!(raw[1], 0x83);
+    let p = &raw[2..];
+    assert_eq!(le16(p, 0), 20);
+    let f = |at: usize| f32::from_le_bytes(p[at..at + 4].try_into().unwrap());
+    for i in 0..10 {
+        let w = 2 + 20 * i;
+        assert_eq!(f(w), m.wires[i].switch_c);
+        assert_eq!(f(w + 4), m.wires[i].hot_k0);
+        assert_eq!(f(w + 8), m.wires[i].hot_k1);
+        assert_eq!(f(w + 12), m.wires[i].cold_k0);
+        assert_eq!(f(w + 16), m.wires[i].cold_k1);
     }
 }
 
@@ -168,7 +208,7 @@ proptest! {
 fn hello_request_layout() {
     let raw = raw_of(&HostFrame::HelloRequest);
     assert_eq!(raw.len(), 2 + HELLO_REQUEST_PAYLOAD_BYTES + 4);
-    assert_eq!(&raw[..2], &[0x01, 0x81]);
+    assert_eq!(&raw[..2], &[PROTOCOL_VERSION, 0x81]);
 }
 
 /// The `| a | b | ... |` rows of the table whose header starts with `head`.
@@ -215,6 +255,12 @@ fn frame_type_table_matches() {
             COMMAND_PAYLOAD_BYTES,
             COMMAND_FRAME_MAX_WIRE_BYTES,
         ),
+        (
+            frame_type::MODEL,
+            "Model",
+            MODEL_PAYLOAD_BYTES,
+            MODEL_FRAME_MAX_WIRE_BYTES,
+        ),
     ];
     assert_eq!(rows.len(), want.len());
     for (row, (code, name, payload, wire)) in rows.iter().zip(want) {
@@ -231,6 +277,7 @@ fn sizes_are_the_documented_numbers() {
     assert_eq!(SENSOR_FRAME_MAX_WIRE_BYTES, 48);
     assert_eq!(HELLO_REQUEST_FRAME_MAX_WIRE_BYTES, 8);
     assert_eq!(COMMAND_FRAME_MAX_WIRE_BYTES, 32);
+    assert_eq!(MODEL_FRAME_MAX_WIRE_BYTES, 210);
     assert_eq!(bytes_per_s(115_200), 11_520.0);
     assert!((min_period_s(115_200) - 48.0 / 11_520.0).abs() < 1e-15);
     assert!((round_trip_wire_s(115_200) - 80.0 / 11_520.0).abs() < 1e-15);
@@ -253,5 +300,18 @@ fn period_table_matches_the_functions() {
         assert_eq!(row[5], ms(round_trip_wire_s(baud)));
         // The sensor frame is the larger one, so it limits the loop.
         assert_eq!(min_period_s(baud), sensor_frame_wire_s(baud));
+    }
+}
+
+#[test]
+#[ignore = "prints the vectors for PROTOCOL.md"]
+fn print_vectors() {
+    for (name, wire) in documented_frames() {
+        let hex: Vec<String> = wire.iter().map(|b| format!("{b:02x}")).collect();
+        let mut raw = Vec::new();
+        cobs::decode_into(&wire[..wire.len() - 1], &mut raw).unwrap();
+        let rhex: Vec<String> = raw.iter().map(|b| format!("{b:02x}")).collect();
+        println!("W {name:<14}: {}", hex.join(" "));
+        println!("R {name:<14}: {}", rhex.join(" "));
     }
 }

@@ -195,6 +195,7 @@ mod tests {
             command_wire_s: 0.003,
             uncertainty: Uncertainty {
                 link_latency_s: 0.001,
+                rest_spread_c: None,
                 ..Uncertainty::default()
             },
             ..l

@@ -305,6 +305,7 @@ mod tests {
                 reading_c: 0.6,
                 sensor_lag_s: 0.1,
                 link_latency_s: 0.0,
+                rest_spread_c: None,
             },
             ..SupervisorLimits::default()
         }

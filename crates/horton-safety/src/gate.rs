@@ -8,7 +8,9 @@
 //! 2. The envelope `[lo, hi]` of the wire's TRUE temperature at the
 //!    measurement runs on with the duties issued and every plant of the
 //!    declared box, and takes the reading if it is fresh and agrees
-//!    (crates/horton-safety/src/envelope.rs).
+//!    (crates/horton-safety/src/envelope.rs). At rest, with `rest_spread_c`
+//!    declared, the ten readings are checked against each other
+//!    (crates/horton-safety/src/rest.rs).
 //! 3. `T_arrival` = the hottest the wire can be when this command arrives:
 //!    `hi` run over `in_flight_s` with the largest duty still in force.
 //! 4. `u_max_i` = the box's bound over `hold_s` from `T_arrival`, aiming at
@@ -17,7 +19,8 @@
 //! 6. Zero for every wire if there is no request, the sample is stale, or the
 //!    supervisor is disarmed or emergency-stopped (latched until `arm`).
 //! 7. Zero for wire i if its reading is invalid, NaN, out of the sensor's
-//!    range, frozen, or distrusted by the envelope.
+//!    range, frozen, distrusted by the envelope, or disagreed with the other
+//!    wires at the last check at rest.
 
 use horton_msgs::{
     FAULT_ALL_ZEROED, FAULT_DISARMED, FAULT_ESTOP, FAULT_NO_POSE_CMD, FAULT_REQUEST_NON_FINITE,
@@ -30,6 +33,7 @@ use crate::bound::{SupervisorLimits, f32_at_most, robust_u_max};
 use crate::envelope::{IssuedDuties, WireEnvelope};
 use crate::frozen::FrozenDetector;
 use crate::model::ThermalModel;
+use crate::rest::{REST_UNPOWERED_S, RestCheck};
 use crate::uncertainty::WireBox;
 use crate::verify::{VerifyReport, verify};
 
@@ -42,6 +46,8 @@ pub struct Supervisor {
     limits: SupervisorLimits,
     envelopes: [WireEnvelope; SMA_COUNT],
     frozen: [FrozenDetector; SMA_COUNT],
+    /// None unless the uncertainty declares `rest_spread_c`.
+    rest: Option<RestCheck>,
     issued: IssuedDuties,
     /// When the last command was issued, and its duties (for the frozen detectors).
     last_issued: Option<(u64, [f32; SMA_COUNT])>,
@@ -69,8 +75,17 @@ impl Supervisor {
         // verify() passed: every wire has a box.
         let boxes = models_at_fit_dt
             .map(|m| WireBox::new(&m, &limits.uncertainty).expect("verified models have a box"));
+        let rest = limits.uncertainty.rest_spread_c.map(|spread_c| {
+            RestCheck::new(
+                spread_c,
+                limits.uncertainty.reading_c + crate::envelope::READING_RESOLUTION_C,
+                models_at_fit_dt.map(|m| m.ambient_c().expect("verified models have an ambient")),
+                boxes.map(|b| b.tau_hi_s),
+            )
+        });
         Ok(Supervisor {
             models: core::array::from_fn(|i| report.wires[i].model),
+            rest,
             envelopes: boxes.map(|b| WireEnvelope::new(b, &limits)),
             issued: IssuedDuties::new(&limits),
             state: SupervisorState::empty(),
@@ -263,7 +278,7 @@ impl Supervisor {
         let l = self.limits;
         let mut suspect = 0;
         let mut distrusted = 0;
-        let out = core::array::from_fn(|i| {
+        let mut out: [Result<f64, u32>; SMA_COUNT] = core::array::from_fn(|i| {
             let env = &mut self.envelopes[i];
             let from_ns = env.at_ns().unwrap_or(measured_ns);
             let u_lo = self.issued.min_in_force(i, from_ns, measured_ns);
@@ -298,6 +313,28 @@ impl Supervisor {
                 Ok(f64::from(t))
             }
         });
+        if let Some(rest) = self.rest.as_mut() {
+            let rest_from_ns = measured_ns.saturating_sub((REST_UNPOWERED_S * 1e9) as u64);
+            let unpowered = (0..SMA_COUNT)
+                .all(|i| self.issued.max_in_force(i, rest_from_ns, measured_ns) == 0.0);
+            // Every reading that is there, whatever else the other rules say
+            // of it: the check compares thermocouples, not verdicts.
+            let readings = core::array::from_fn(|i| {
+                let t = sensor.temperature_c[i];
+                (sensor.temperature_valid(i)
+                    && (l.temp_min_c..=l.temp_max_c).contains(&f64::from(t)))
+                .then_some(t)
+            });
+            rest.observe(measured_ns, readings, unpowered);
+            for (i, wire) in out.iter_mut().enumerate() {
+                if rest.disagrees(i) {
+                    distrusted |= 1 << i;
+                    if wire.is_ok() {
+                        *wire = Err(FAULT_TEMP_IMPLAUSIBLE);
+                    }
+                }
+            }
+        }
         self.state.suspect = suspect;
         self.state.distrusted = distrusted;
         out

@@ -7,6 +7,7 @@
 //! - [`bound`]: `u_max` and its robust form, the supervisor's limits,
 //!   rounding toward safety.
 //! - `envelope`: the sensor-trust monitor (envelope of the true temperature).
+//! - `rest`: the ten thermocouples checked against each other at rest.
 //! - [`conservatism`](mod@conservatism): what the uncertainty costs, measured
 //!   in closed loop on the nominal plant.
 //! - [`gate`]: the [`Supervisor`], the one place that builds a `SafeCommand`.
@@ -20,6 +21,7 @@ pub mod fit;
 mod frozen;
 pub mod gate;
 pub mod model;
+mod rest;
 pub mod uncertainty;
 pub mod verify;
 
@@ -29,6 +31,7 @@ pub use envelope::{DISTRUST_AFTER_S, REPEAT_MEMORY, TIMING_SLACK_S, TRUST_AGAIN_
 pub use fit::{FitError, MAX_CONDITION_NUMBER, MIN_WINDOWS, fit};
 pub use gate::Supervisor;
 pub use model::ThermalModel;
+pub use rest::{REST_FLAT_C, REST_MIN_WIRES, REST_UNPOWERED_S, REST_WINDOW_S};
 pub use uncertainty::{Uncertainty, WireBox};
 pub use verify::{
     Check, InvarianceCheck, VerifyReport, WireReport, check_invariance, closed_loop_error_map,

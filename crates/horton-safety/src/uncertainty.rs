@@ -48,6 +48,10 @@ pub struct Uncertainty {
     pub sensor_lag_s: f64,
     /// Longest delivery delay beyond a frame's wire time, each direction.
     pub link_latency_s: f64,
+    /// At rest, the wires' true ambients (each against its model's `T_a`)
+    /// lie within this span of each other: one room. Enables the rest
+    /// check (crates/horton-safety/src/rest.rs); None: no such claim.
+    pub rest_spread_c: Option<f64>,
 }
 
 impl Uncertainty {
@@ -68,6 +72,13 @@ impl Uncertainty {
                     if below_one { " and < 1" } else { "" }
                 ));
             }
+        }
+        if let Some(spread_c) = self.rest_spread_c
+            && !(spread_c.is_finite() && spread_c >= 0.0)
+        {
+            out.push(format!(
+                "uncertainty: rest_spread_c = {spread_c} must be finite and >= 0"
+            ));
         }
         out
     }

@@ -4,7 +4,7 @@
 //! anti-windup term.
 
 use clap::Parser;
-use horton_bus::{Bus, Waiter, Wake, monotonic_ns};
+use horton_bus::{Bus, Waiter, Wake, monotonic_ns, realtime};
 use horton_control::PoseController;
 use horton_msgs::{LIMB_COUNT, PoseCommand, SafeCommand, SensorSample, Setpoint};
 use std::path::PathBuf;
@@ -44,6 +44,8 @@ fn run(loaded: horton_config::ServiceConfig) -> Result<(), String> {
         namespace: ns,
         ..
     } = loaded;
+    let rt = &config.services.controller;
+    realtime::apply("horton-controller", rt.rt_priority, rt.locks_memory());
     let mut controller = PoseController::new(
         config.piaw_gains(),
         config.robot.period_s(),
@@ -58,6 +60,11 @@ fn run(loaded: horton_config::ServiceConfig) -> Result<(), String> {
     let safe_sub = bus.subscriber::<SafeCommand>(4).map_err(e)?;
     let waiter = Waiter::new().map_err(e)?;
     let _a = waiter.attach(&sensor_sub).map_err(e)?;
+    // Lockstep: wake on the first setpoint too, so the run starts promptly.
+    let _b = match horton_bus::lockstep::global() {
+        Some(_) => Some(waiter.attach(&setpoint_sub).map_err(e)?),
+        None => None,
+    };
 
     println!(
         "horton-controller: namespace {ns}, anti-windup {:?}",
@@ -72,6 +79,13 @@ fn run(loaded: horton_config::ServiceConfig) -> Result<(), String> {
         }
         if let Some(s) = setpoint_sub.latest().map_err(e)? {
             setpoint = Some(s);
+            // Lockstep: the run starts only once we can answer a sample
+            // (docs/ARCHITECTURE.md section 11).
+            if let Some(clock) = horton_bus::lockstep::global()
+                && !clock.is_ready(horton_bus::lockstep::Slot::Controller)
+            {
+                clock.report(horton_bus::lockstep::Slot::Controller, u64::MAX);
+            }
         }
         // The supervisor's answer to our last command: what the wires really got.
         safe_sub

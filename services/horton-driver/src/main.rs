@@ -12,7 +12,8 @@ mod link;
 
 use clap::Parser;
 use horton_bus::{
-    Bus, BusPublisher, BusSubscriber, Origin, Waiter, Wake, WakeFd, monotonic_ns, run_state,
+    Bus, BusPublisher, BusSubscriber, Origin, Waiter, Wake, WakeFd, monotonic_ns, realtime,
+    run_state,
 };
 use horton_driver_core::{Driver, Event, Outbox, Publisher, Settings};
 use horton_msgs::{DriverStats, SafeCommand, SensorSample};
@@ -79,6 +80,8 @@ fn run(args: Args) -> Result<(), Failure> {
         ..
     } = horton_config::load_for_service(args.config.as_deref())
         .map_err(|e| (horton_exit::BAD_CONFIG, e.to_string()))?;
+    let rt = &config.services.driver;
+    realtime::apply("horton-driver", rt.rt_priority, rt.locks_memory());
     let port_path = args
         .port
         .clone()
@@ -106,10 +109,22 @@ fn run(args: Args) -> Result<(), Failure> {
     println!(
         "horton-driver: namespace {ns}, port {port_path} at {} baud; obeying safe_cmd only from the supervisor in {}",
         config.robot.baud,
-        run_state::supervisor_pid_path(&ns).display()
+        run_state::supervisor_pid_path(&ns)
+            .map(|p| p.display().to_string())
+            .unwrap_or_else(|e| format!("(none: {e}; obeying nobody)"))
     );
     let mut driver = Driver::new(Settings::from_config(&config));
     let mut out = Outbox::default();
+    // Lockstep: open the port only once the simulator has started the run,
+    // so that the hello exchange happens at simulated time 0 whatever the
+    // processes' start-up took (docs/ARCHITECTURE.md section 11).
+    if let Some(clock) = horton_bus::lockstep::global() {
+        while !clock.started() {
+            if waiter.wait(Duration::from_millis(2)).map_err(bus_err)? == Wake::Stop {
+                return Ok(());
+            }
+        }
+    }
     loop {
         let now = monotonic_ns();
         if !driver.wants_port(now) {

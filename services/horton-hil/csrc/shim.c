@@ -21,6 +21,7 @@
 #include <sim_cycle_timers.h>
 #include <sim_elf.h>
 #include <sim_irq.h>
+#include <sim_regbit.h>
 
 #define SMA_COUNT 10
 #define TX_RING 4096
@@ -126,6 +127,16 @@ static avr_cycle_count_t sample_timer(avr_t *avr, avr_cycle_count_t when, void *
     (void)avr;
     sample_outputs((hil_t *)param);
     return when + SAMPLE_CYCLES;
+}
+
+/* A reset (the watchdog's, or the port opening) clears simavr's cycle
+ * timers: the outputs' sampler is put back, or the plant would keep the
+ * duties of before the reset. */
+static void keep_sampling(hil_t *h) {
+    if (avr_cycle_timer_status(h->avr, sample_timer, h) == 0) {
+        sample_outputs(h);
+        avr_cycle_timer_register(h->avr, SAMPLE_CYCLES, sample_timer, h);
+    }
 }
 
 static void on_uart_out(avr_irq_t *irq, uint32_t value, void *param) {
@@ -278,7 +289,10 @@ int hil_run_until(hil_t *h, uint64_t cycle) {
     int state = h->avr->state;
     while (h->avr->cycle < cycle) {
         /* Cheap, and catches a reset's or the firmware's baud change soon. */
-        if ((h->avr->cycle & 0x3FF) < 8) fix_uart_timing(h);
+        if ((h->avr->cycle & 0x3FF) < 8) {
+            fix_uart_timing(h);
+            keep_sampling(h);
+        }
         state = avr_run(h->avr);
         if (state == cpu_Done || state == cpu_Crashed) break;
     }
@@ -331,4 +345,14 @@ void hil_counts(const hil_t *h, uint32_t *tx_lost, uint32_t *ev_lost, uint32_t *
     *tx_lost = h->tx_lost;
     *ev_lost = h->ev_lost;
     *spi_unselected = h->spi_unselected;
+}
+
+/* The board's RESET pulled low and released: what DTR does to a Mega when
+ * the host opens its port (through the 100 nF on RESET). simavr's reset
+ * keeps SRAM (the firmware's .noinit boot count survives, as on the chip);
+ * MCUSR gets EXTRF, as an external reset sets it. */
+void hil_external_reset(hil_t *h) {
+    avr_reset(h->avr);
+    if (h->avr->reset_flags.extrf.reg) avr_regbit_set(h->avr, h->avr->reset_flags.extrf);
+    keep_sampling(h);
 }

@@ -4,17 +4,16 @@
 /// The MAX31855's word for a thermocouple at `temp_c`: D31..D18 the
 /// temperature in 0.25 C, the cold junction (D15..D4) at 25 C, no fault.
 ///
-/// The reading is rounded UP to the converter's 0.25 C step: the stack's
-/// supervisor has no declared reading uncertainty yet, and a reading below
-/// the truth would let a wire sit up to a step above T_max (a step rounded
-/// down is the lead's to declare as `reading_c`, then this floors like the
-/// chip). NaN reads as the open-circuit fault.
+/// The reading is truncated DOWN to the converter's 0.25 C step, as the
+/// chip does and as horton-sim's sensors do (`temp_quant_c`): the
+/// supervisor's declared `reading_c` covers the step (config/simavr.toml is
+/// on the realistic profile). NaN reads as the open-circuit fault.
 pub fn max31855_word(temp_c: f64) -> u32 {
     const COLD_JUNCTION: u32 = (25 * 16) << 4;
     if temp_c.is_nan() {
         return 0x0001_0001 | COLD_JUNCTION; // fault, OC
     }
-    let quarter = (temp_c * 4.0).ceil().clamp(-8192.0, 8191.0) as i32;
+    let quarter = (temp_c * 4.0).floor().clamp(-8192.0, 8191.0) as i32;
     ((quarter as u32 & 0x3FFF) << 18) | COLD_JUNCTION
 }
 
@@ -67,11 +66,11 @@ mod tests {
     }
 
     #[test]
-    fn thermocouple_words_round_up_to_the_step() {
+    fn thermocouple_words_truncate_down_to_the_step() {
         assert_eq!(decode(max31855_word(25.0)), 25.0);
-        assert_eq!(decode(max31855_word(25.01)), 25.25);
-        assert_eq!(decode(max31855_word(89.99)), 90.0);
-        assert_eq!(decode(max31855_word(-1.1)), -1.0);
+        assert_eq!(decode(max31855_word(25.24)), 25.0);
+        assert_eq!(decode(max31855_word(89.99)), 89.75);
+        assert_eq!(decode(max31855_word(-1.1)), -1.25);
         assert_eq!(decode(max31855_word(5000.0)), 2047.75);
         assert_eq!(
             max31855_word(25.0) & 0x0003_000F,
@@ -82,7 +81,7 @@ mod tests {
         for k in 0..1000 {
             let t = -20.0 + k as f64 * 0.137;
             let r = decode(max31855_word(t));
-            assert!(r >= t && r - t < 0.25, "{t} read {r}");
+            assert!(r <= t && t - r < 0.25, "{t} read {r}");
         }
     }
 

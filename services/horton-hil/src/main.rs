@@ -14,6 +14,8 @@ mod feed;
 #[cfg(simavr)]
 mod mcu;
 #[cfg(simavr)]
+mod port_open;
+#[cfg(simavr)]
 // The robot's end of the link, the same pseudo-terminal as horton-sim's
 // (that module belongs to the simulator's binary, so it is included here by
 // path rather than copied); the harness does not use its poll-based wait.
@@ -53,6 +55,10 @@ pub struct Cli {
     /// The MCU runs this many microseconds ahead, then waits for the wall clock
     #[arg(long, value_name = "US", default_value_t = 500)]
     slice_us: u32,
+    /// Do not reset the MCU when another process opens the port (a Mega
+    /// with 10 uF between RESET and GND, or its RESET-EN jumper cut)
+    #[arg(long)]
+    no_reset_on_open: bool,
 }
 
 fn main() -> ExitCode {

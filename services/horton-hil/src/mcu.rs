@@ -28,6 +28,7 @@ unsafe extern "C" {
         period: *mut u32,
     ) -> c_int;
     fn hil_read_data(h: *const HilT, addr: u32) -> u8;
+    fn hil_external_reset(h: *mut HilT);
     fn hil_counts(h: *const HilT, tx_lost: *mut u32, ev_lost: *mut u32, spi_unselected: *mut u32);
 }
 
@@ -129,6 +130,14 @@ impl Mcu {
         (0..len as u32)
             .map(|k| unsafe { hil_read_data(self.h, addr + k) })
             .collect()
+    }
+
+    /// An external reset (the RESET pin pulsed, as DTR does when the port
+    /// opens): the firmware restarts from its reset vector, SRAM kept,
+    /// MCUSR's EXTRF set.
+    pub fn external_reset(&mut self) {
+        // SAFETY: as above.
+        unsafe { hil_external_reset(self.h) }
     }
 
     /// (UART bytes lost by the harness, output samples lost, SPI transfers

@@ -23,7 +23,7 @@ use std::sync::mpsc;
 use horton_msgs::{LIMB_COUNT, SMA_COUNT};
 use horton_plant::{Plant, Sensors};
 use horton_protocol::{DELIMITER, Decoder, HostFrame};
-use horton_sim::faults::{LineFaults, STREAM_RX, STREAM_TX};
+use horton_sim::faults::{LineFaults, STREAM_RX, STREAM_TX, SensorFaults};
 use horton_sim::link::{LinkChange, LinkMonitor};
 use horton_sim::params::{RobotSettings, plant_params};
 use horton_sim::truth::{self, TruthRow};
@@ -32,6 +32,7 @@ use crate::Cli;
 use crate::elf;
 use crate::feed::{RxLine, bend_mv, max31855_word};
 use crate::mcu::{DutyEvent, Mcu};
+use crate::port_open::PortOpens;
 use crate::pty::{Pty, Read};
 
 const F_CPU_HZ: u32 = 16_000_000;
@@ -105,10 +106,15 @@ pub struct FirmwareStats {
     pub sensor_frames: u32,
     pub frames_skipped: u32,
     pub tx_full: u32,
+    /// Protocol 2's own bound (firmware/src/main.c).
+    pub model_frames: u32,
+    pub model_held: u32,
+    pub bound_expiries: u32,
+    pub caps_cut: u32,
 }
 
 impl FirmwareStats {
-    const SIZE: usize = 56;
+    const SIZE: usize = 72;
     fn parse(b: &[u8]) -> Self {
         let w = |o: usize| u32::from_le_bytes(b[o..o + 4].try_into().expect("4 bytes"));
         Self {
@@ -126,13 +132,18 @@ impl FirmwareStats {
             sensor_frames: w(44),
             frames_skipped: w(48),
             tx_full: w(52),
+            model_frames: w(56),
+            model_held: w(60),
+            bound_expiries: w(64),
+            caps_cut: w(68),
         }
     }
     fn line(&self) -> String {
         format!(
             "firmware: boots {} (reset cause {:#04x}), rx ok {}, dropped: bad crc {}, malformed {}, \
              oversize {}, bad version {}, overruns {}; commands {}, hold expiries {}, backstop trips {}, \
-             sensor frames {} ({} skipped, {} not sent: tx full)",
+             sensor frames {} ({} skipped, {} not sent: tx full); onboard bound: model frames {}, \
+             model held {}, caps cut {}, bound expiries {}",
             self.boots,
             self.reset_cause,
             self.rx_ok,
@@ -146,7 +157,11 @@ impl FirmwareStats {
             self.backstop_trips,
             self.sensor_frames,
             self.frames_skipped,
-            self.tx_full
+            self.tx_full,
+            self.model_frames,
+            self.model_held,
+            self.caps_cut,
+            self.bound_expiries
         )
     }
 }
@@ -305,6 +320,8 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
         settings.seed,
         STREAM_RX,
     );
+    let mut sensor_faults =
+        SensorFaults::new(settings.sensor_faults.clone(), settings.out_of_range_c);
     install_signals();
     // The MCU is paced to the wall clock in 0.5 ms slices: ask for a little
     // more of the CPU than the builds beside it (as root; else it says so).
@@ -318,6 +335,22 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
     let mut mcu = Mcu::new(&elf_path, F_CPU_HZ).map_err(|e| (1, e))?;
     let pty = Pty::open(&log_dir.join(PTY_LINK))
         .map_err(|e| (1, format!("cannot create the pseudo-terminal: {e}")))?;
+    // The board resets when the port opens (DTR), unless told it does not.
+    let port_opens = if cli.no_reset_on_open {
+        None
+    } else {
+        match PortOpens::watch(pty.slave_path()) {
+            Ok(w) => Some(w),
+            Err(e) => {
+                println!(
+                    "horton-hil: warning: cannot watch {} for opens ({e}): the board will not reset when the port opens",
+                    pty.slave_path().display()
+                );
+                None
+            }
+        }
+    };
+    let mut resets_on_open = 0u64;
     let truth_path = log_dir.join(truth::FILE_NAME);
     let (to_writer, writer) = truth_writer(&truth_path)?;
 
@@ -343,9 +376,15 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
             settings.bit_flip_rate, settings.garbage_rate
         );
     }
-    if !settings.sensor_faults.is_empty() || settings.command_delay_max_ns > 0 {
+    if !settings.sensor_faults.is_empty() {
         println!(
-            "horton-hil: warning: [sim.faults] sensor faults and command delays are horton-sim's; not injected here"
+            "horton-hil: {} scripted thermocouple fault(s) ([[sim.faults.sensor]]) on the MAX31855 inputs",
+            settings.sensor_faults.len()
+        );
+    }
+    if settings.command_delay_max_ns > 0 || !settings.hold_back_ns.is_empty() {
+        println!(
+            "horton-hil: warning: [sim.faults] command_delay_max_s and [[sim.faults.hold_back]] are horton-sim's; not injected here"
         );
     }
 
@@ -418,10 +457,17 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
             truth::format_row(&r, &mut chunk);
         }
 
-        // 3. The sensors read the plant as it is now.
-        let m = sensors.measure(&pc.plant);
-        for i in 0..SMA_COUNT {
-            mcu.set_thermocouple(i, max31855_word(m.temperature_c[i]));
+        // 3. The sensors read the plant as it is now, through the scripted
+        // faults active now. A frozen fault's state (its stuck reading, its
+        // flicker) advances once per firmware pass, as it does per sample in
+        // horton-sim: this slice's copy is kept only if a pass ends (7.).
+        let t_s = tl.time_s(tl.mono_ns(slice_end_ns));
+        let m = sensors.measure_with(&pc.plant, &sensor_faults.conditions(t_s));
+        let mut temps_c = m.temperature_c;
+        let mut faults_this_slice = sensor_faults.clone();
+        faults_this_slice.apply(t_s, &mut temps_c);
+        for (i, t) in temps_c.iter().enumerate() {
+            mcu.set_thermocouple(i, max31855_word(*t));
         }
         for j in 0..LIMB_COUNT {
             mcu.set_adc_mv(j, bend_mv(m.tip_angle_deg[j]));
@@ -467,7 +513,20 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
             sleep_until_ns(deadline);
         }
 
-        // 6. Bytes out to the pty, bytes in to the UART.
+        // 6. The port opened: the board resets (DTR) before anything the
+        // opener sent arrives; what the old boot had not yet shifted out is
+        // lost with it. Then bytes out to the pty, bytes in to the UART.
+        if port_opens.as_ref().is_some_and(|w| w.take() > 0) {
+            mcu.external_reset();
+            mcu.take_uart(&mut out_bytes);
+            out_bytes.clear();
+            out_due.clear();
+            resets_on_open += 1;
+            println!(
+                "horton-hil: the port was opened: the board resets (DTR) at MCU t = {:.3} s",
+                slice_end_ns as f64 * 1e-9
+            );
+        }
         scratch.clear();
         while let Some(&(b, due)) = out_due.front() {
             if due > target {
@@ -521,6 +580,8 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
                 s.reset_cause,
                 if s.reset_cause & 0x08 != 0 {
                     " (watchdog reset)"
+                } else if s.reset_cause & 0x02 != 0 {
+                    " (external reset: the port was opened)"
                 } else {
                     ""
                 }
@@ -541,6 +602,9 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
             );
         }
         if written {
+            if s.sensor_frames != stats.sensor_frames {
+                sensor_faults = faults_this_slice;
+            }
             stats = s;
         }
         match link.update(now, host_decoder.stats().frames_ok) {
@@ -582,7 +646,7 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
     println!(
         "horton-hil: stopped on {stop_reason}: MCU ran {:.3} s in {:.3} s of CPU ({:.1}x real time); \
          max lag behind the wall clock {:.2} ms, {late_slices} slices over 1 ms late, {slips} slips; \
-         {tx_written} bytes to the host ({tx_dropped} dropped), harness losses: uart {lost_tx}, \
+         {tx_written} bytes to the host ({tx_dropped} dropped), {resets_on_open} resets on port open, harness losses: uart {lost_tx}, \
          output samples {lost_ev}, spi {spi_odd}",
         mcu_ns as f64 * 1e-9,
         busy_ns as f64 * 1e-9,

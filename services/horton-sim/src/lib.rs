@@ -7,14 +7,20 @@
 //!   hold, timing of events), driven by the time the shell passes in;
 //! - [`params`]: the config's true plant and the simulator's settings;
 //! - [`hold`]: the command hold (zero every output after `hold_ms`);
+//! - [`onboard`]: protocol 2's own bound (the model frame's caps);
 //! - [`faults`]: line corruption, command delays, thermocouple faults;
-//! - [`truth`]: the ground-truth CSV's format, and its reader for tests;
+//! - [`truth`]: the ground-truth CSV's format, and its reader for tests
+//!   ([`fixed`]: its numbers, printed fast and exactly as `{:.N}` would);
 //! - [`serial`]: the time bytes take on the link (baud, USB latency);
-//! - [`link`], [`report`]: what the shell prints about the link.
+//! - [`link`], [`report`]: what the shell prints about the link;
+//! - [`lockstep`]: whether the host has answered (a lockstep run).
 
 pub mod faults;
+pub mod fixed;
 pub mod hold;
 pub mod link;
+pub mod lockstep;
+pub mod onboard;
 pub mod params;
 pub mod report;
 pub mod robot;

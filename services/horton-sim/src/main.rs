@@ -5,13 +5,14 @@
 //! ground truth to `<log-dir>/sim_truth.csv`. It never joins the bus.
 
 mod shell;
+mod stepped;
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use clap::Parser;
 use horton_config::Config;
-use horton_protocol::PROTOCOL_VERSION;
+use horton_protocol::{PROTOCOL_VERSION, PROTOCOL_VERSION_1};
 use horton_sim::link::{LinkChange, LinkMonitor};
 use horton_sim::report::{LinkStats, Reporter};
 use horton_sim::truth::{self, AppendStart};
@@ -29,6 +30,10 @@ const HANGUP_BACKOFF_NS: u64 = 5_000_000;
 /// The loop wakes at least this often to hand rows to the writer and watch
 /// the link (the robot's own wake-ups, one per sensor frame, come sooner).
 const HOUSEKEEPING_EVERY_NS: u64 = 50_000_000;
+/// A wake-up this late means the machine did not run the simulator in time:
+/// its ground truth then shows a robot that stood still for that long, which
+/// a microcontroller never does (counted and printed, to explain a failure).
+const LATE_WAKE_NS: u64 = 2_000_000;
 /// The link-health line is printed at most this often.
 const REPORT_EVERY_NS: u64 = 5_000_000_000;
 
@@ -102,19 +107,34 @@ fn run(cli: Cli) -> Result<(), Failure> {
         ))
     })?;
 
-    let run_start = run_start_ns(boot_ns);
-    let settings = RobotSettings::from_config(&config, run_start, boot_ns).map_err(refuse)?;
-    let plant_params = params::plant_params(&config);
     signals::install().map_err(|e| fail(format!("cannot install signal handlers: {e}")))?;
-
-    let truth_path = log_dir.join(truth::FILE_NAME);
-    let (truth_file, last_row) = TruthFile::open(&truth_path, boot_ns)
-        .map_err(|e| fail(format!("cannot open {}: {e}", truth_path.display())))?;
     let pty = Pty::open(&log_dir.join(PTY_LINK)).map_err(|e| {
         fail(format!(
             "cannot create the pseudo-terminal and {PTY_LINK}: {e}"
         ))
     })?;
+    // Lockstep: the run starts (simulated time 0, the robot's boot) once the
+    // stack is ready; until then nothing of the robot exists.
+    let lockstep = shell::clock::lockstep();
+    let boot_ns = match lockstep {
+        Some(clock) => {
+            if let Some(sig) = stepped::start(clock) {
+                println!("horton-sim: stopped on {sig} before the lockstep run started");
+                pty.remove_link();
+                return Ok(());
+            }
+            monotonic_ns()
+        }
+        None => boot_ns,
+    };
+
+    let run_start = run_start_ns(boot_ns);
+    let settings = RobotSettings::from_config(&config, run_start, boot_ns).map_err(refuse)?;
+    let plant_params = params::plant_params(&config);
+
+    let truth_path = log_dir.join(truth::FILE_NAME);
+    let (truth_file, last_row) = TruthFile::open(&truth_path, boot_ns)
+        .map_err(|e| fail(format!("cannot open {}: {e}", truth_path.display())))?;
 
     let start_ns = monotonic_ns();
     let mut robot =
@@ -131,7 +151,11 @@ fn run(cli: Cli) -> Result<(), Failure> {
     );
 
     let mut out = Outbox::default();
-    robot.boot(&mut out);
+    // In lockstep the host asks for the hello (an unasked one at boot would
+    // reach it after its request and read as a reboot).
+    if lockstep.is_none() {
+        robot.boot(&mut out);
+    }
     let mut sim = Shell {
         pty,
         truth: Some(truth_file),
@@ -144,37 +168,55 @@ fn run(cli: Cli) -> Result<(), Failure> {
 
     let mut buf = [0u8; 4096];
     let mut watch_from_ns = 0;
-    let stop_reason = loop {
-        if let Some(sig) = signals::stop_requested() {
-            break sig.to_string();
-        }
-        let now = monotonic_ns();
-        if duration_ns.is_some_and(|d| now >= start_ns + d) {
-            break "the end of --duration".to_string();
-        }
-        robot.advance_to(now, &mut out);
-        sim.emit(&mut out);
-        sim.housekeeping(now, &robot);
+    let mut lockstep_line = None;
+    let (mut late_wakes, mut worst_late_ns) = (0u64, 0u64);
+    let stop_reason = if let Some(clock) = lockstep {
+        let (reason, stats) = stepped::run(clock, &mut robot, &mut sim, &mut out);
+        lockstep_line = Some(stats);
+        reason
+    } else {
+        loop {
+            if let Some(sig) = signals::stop_requested() {
+                break sig.to_string();
+            }
+            let now = monotonic_ns();
+            if duration_ns.is_some_and(|d| now >= start_ns + d) {
+                break "the end of --duration".to_string();
+            }
+            robot.advance_to(now, &mut out);
+            sim.emit(&mut out);
+            sim.housekeeping(now, &robot);
 
-        let deadline = robot.next_wake_ns().min(now + HOUSEKEEPING_EVERY_NS);
-        let timeout = deadline.saturating_sub(monotonic_ns());
-        let watch = monotonic_ns() >= watch_from_ns;
-        match sim.pty.wait(timeout, watch) {
-            Wait::Timeout => {}
-            Wait::HangUp => watch_from_ns = monotonic_ns() + HANGUP_BACKOFF_NS,
-            Wait::Readable => loop {
+            let deadline = robot.next_wake_ns().min(now + HOUSEKEEPING_EVERY_NS);
+            let timeout = deadline.saturating_sub(monotonic_ns());
+            let watch = monotonic_ns() >= watch_from_ns;
+            let woke = sim.pty.wait(timeout, watch);
+            if let Wait::Timeout = woke {
+                let late_ns = monotonic_ns().saturating_sub(deadline);
+                if late_ns > LATE_WAKE_NS {
+                    late_wakes += 1;
+                    worst_late_ns = worst_late_ns.max(late_ns);
+                }
+            }
+            // Bytes are read on every wake-up (at least every plant step), not
+            // only when poll says so: a host that writes a frame and dies at
+            // once shows the hang-up before the tty layer has passed the
+            // frame on, and a real robot still receives it on time, not
+            // after the backoff (the stale command would then arrive after
+            // the hold had zeroed the robot).
+            let hung_up = loop {
                 match sim.pty.read(&mut buf) {
                     Read::Bytes(n) => {
                         robot.receive(monotonic_ns(), &buf[..n], &mut out);
                         sim.emit(&mut out);
                     }
-                    Read::Empty => break,
-                    Read::HangUp => {
-                        watch_from_ns = monotonic_ns() + HANGUP_BACKOFF_NS;
-                        break;
-                    }
+                    Read::Empty => break false,
+                    Read::HangUp => break true,
                 }
-            },
+            };
+            if hung_up || woke == Wait::HangUp {
+                watch_from_ns = monotonic_ns() + HANGUP_BACKOFF_NS;
+            }
         }
     };
 
@@ -202,12 +244,23 @@ fn run(cli: Cli) -> Result<(), Failure> {
         c.frames_held_back
     );
     println!("horton-sim: {}", sim.stats(&robot).line());
+    if late_wakes > 0 {
+        println!(
+            "horton-sim: woke more than {} ms late {late_wakes} times (worst {:.1} ms): \
+             the machine was too loaded to run the robot in real time then",
+            LATE_WAKE_NS / 1_000_000,
+            worst_late_ns as f64 * 1e-6
+        );
+    }
+    if let Some(line) = lockstep_line {
+        println!("horton-sim: lockstep: {line}");
+    }
     Ok(())
 }
 
 /// The shell's own state around the robot.
 struct Shell {
-    pty: Pty,
+    pub(crate) pty: Pty,
     /// `None` after a write error: the robot goes on without ground truth.
     truth: Option<TruthFile>,
     tx_dropped_bytes: u64,
@@ -220,7 +273,7 @@ struct Shell {
 
 impl Shell {
     /// Sends the robot's bytes and writes its rows.
-    fn emit(&mut self, out: &mut Outbox) {
+    pub(crate) fn emit(&mut self, out: &mut Outbox) {
         if !out.tx.is_empty() {
             if self.need_delimiter {
                 out.tx.insert(0, horton_protocol::DELIMITER);
@@ -235,7 +288,7 @@ impl Shell {
         out.clear();
     }
 
-    fn housekeeping(&mut self, now: u64, robot: &Robot) {
+    pub(crate) fn housekeeping(&mut self, now: u64, robot: &Robot) {
         if let Some(t) = self.truth.as_mut()
             && let Err(e) = t.flush_if_due(now)
         {
@@ -311,9 +364,9 @@ fn announce(
             gap as f64 * 1e-9
         );
     }
-    if config.robot.protocol_version != PROTOCOL_VERSION {
+    if !(PROTOCOL_VERSION_1..=PROTOCOL_VERSION).contains(&config.robot.protocol_version) {
         println!(
-            "horton-sim: warning: the config expects protocol version {}; this robot speaks {PROTOCOL_VERSION}",
+            "horton-sim: warning: the config expects protocol version {}; this robot speaks {PROTOCOL_VERSION_1} or {PROTOCOL_VERSION}",
             config.robot.protocol_version
         );
     }

@@ -98,7 +98,10 @@ impl RobotSettings {
         Ok(Self {
             step_ns,
             period_ns: u64::from(period_ms) * 1_000_000,
-            hello: Hello::new(hold_ms as u16, period_ms),
+            hello: Hello {
+                protocol_version: config.robot.protocol_version,
+                ..Hello::new(hold_ms as u16, period_ms)
+            },
             run_start_ns,
             boot_ns,
             sensors: SensorModel {

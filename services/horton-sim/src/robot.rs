@@ -25,7 +25,8 @@ use std::collections::VecDeque;
 
 use horton_protocol::{
     CommandFrame, DELIMITER, Decoder, DecoderStats, HostFrame, RobotFrame,
-    SENSOR_FRAME_MAX_WIRE_BYTES, SensorFrame, WireFrame,
+    SENSOR_FRAME_MAX_WIRE_BYTES, SENSOR_MODEL_HELD_BIT, SensorFrame, counts_to_duty,
+    write_wire_with_version,
 };
 
 use crate::faults::{
@@ -33,6 +34,7 @@ use crate::faults::{
     STREAM_TX, STREAM_TX_LATENCY, SensorFaults,
 };
 use crate::hold::HoldTimer;
+use crate::onboard::OnboardGate;
 use crate::params::RobotSettings;
 use crate::serial::SerialLine;
 use crate::truth::TruthRow;
@@ -98,6 +100,10 @@ pub struct Robot {
     boot_at_ns: u64,
     hold: HoldTimer,
     decoder: Decoder<HostFrame>,
+    /// Protocol 2's own bound (crate::onboard).
+    gate: OnboardGate,
+    /// The duty in force, in counts (never above the gate's caps).
+    applied_counts: [u16; SMA_COUNT],
     duty: [f32; SMA_COUNT],
     /// The plant is integrated up to here.
     plant_ns: u64,
@@ -149,7 +155,9 @@ impl Robot {
             sensor_wire_ns: s.link.wire_ns(SENSOR_FRAME_MAX_WIRE_BYTES),
             boot_at_ns: start_ns,
             hold: HoldTimer::new(s.hold_ns()),
-            decoder: Decoder::new(),
+            decoder: Decoder::with_version(s.hello.protocol_version),
+            gate: OnboardGate::new(s.hello.protocol_version),
+            applied_counts: [0; SMA_COUNT],
             duty: [0.0; SMA_COUNT],
             plant_ns,
             next_step_ns: start_ns,
@@ -200,6 +208,13 @@ impl Robot {
                     HostFrame::HelloRequest => self.send_hello(t),
                     HostFrame::Command(cmd) => {
                         self.delay.push(t, cmd);
+                    }
+                    HostFrame::Model(m) => {
+                        self.gate.take_model(*m);
+                        let cut = self.gate.cut(t, self.applied_counts);
+                        if cut != self.applied_counts {
+                            self.set_counts(cut, t);
+                        }
                     }
                 }
             } else if cmd_due == t {
@@ -284,6 +299,12 @@ impl Robot {
             .min(hello)
     }
 
+    /// Protocol 2's own bound: (model frames taken, duties cut, lapses
+    /// that zeroed a duty), and whether a model frame is held.
+    pub fn onboard_counts(&self) -> ((u64, u64, u64), bool) {
+        (self.gate.counts(), self.gate.holds_model())
+    }
+
     pub fn decoder_stats(&self) -> DecoderStats {
         self.decoder.stats()
     }
@@ -337,16 +358,28 @@ impl Robot {
         self.plant.step(&self.duty, 0.0, t_s);
     }
 
+    /// The duty in force, in counts (what the firmware's timers hold).
+    fn set_counts(&mut self, counts: [u16; SMA_COUNT], t_ns: u64) {
+        self.applied_counts = counts;
+        self.set_duty(counts.map(counts_to_duty), t_ns);
+    }
+
     fn apply(&mut self, t_ns: u64, cmd: &CommandFrame) {
-        self.set_duty(cmd.duty(), t_ns);
+        let counts = self.gate.cut(t_ns, cmd.duty_counts);
+        self.set_counts(counts, t_ns);
         self.hold.refresh(t_ns);
         self.counters.commands_applied += 1;
     }
 
     fn step_boundary(&mut self, t_ns: u64, out: &mut Outbox) {
-        if self.hold.must_zero(t_ns, self.settings.step_ns) && self.duty != [0.0; SMA_COUNT] {
-            self.set_duty([0.0; SMA_COUNT], t_ns);
+        let step = self.settings.step_ns;
+        let live = self.duty != [0.0; SMA_COUNT];
+        if self.hold.must_zero(t_ns, step) && live {
+            self.set_counts([0; SMA_COUNT], t_ns);
             self.counters.hold_expiries += 1;
+        } else if self.gate.must_zero(t_ns, step) && live {
+            self.set_counts([0; SMA_COUNT], t_ns);
+            self.gate.count_expiry();
         }
         out.rows.push(TruthRow {
             mono_ns: t_ns,
@@ -365,12 +398,22 @@ impl Robot {
         self.sensor_faults.apply(t_s, &mut temps_c);
         // micros() since boot, wrapping as on the Mega.
         let mcu_time_us = (t_ns.saturating_sub(self.settings.boot_ns) / 1000) as u32;
-        let frame = SensorFrame::from_readings(
+        let mut frame = SensorFrame::from_readings(
             self.seq,
             mcu_time_us,
             &temps_c.map(|t| t as f32),
             &m.tip_angle_deg.map(|a| a as f32),
         );
+        if self.gate.holds_model() {
+            frame.valid |= SENSOR_MODEL_HELD_BIT;
+        }
+        // The robot's own bound from this reading: the duty in force comes
+        // down to it at once.
+        self.gate.on_reading(t_ns, &frame);
+        let cut = self.gate.cut(t_ns, self.applied_counts);
+        if cut != self.applied_counts {
+            self.set_counts(cut, t_ns);
+        }
         self.seq = self.seq.wrapping_add(1);
         self.counters.sensor_frames += 1;
         self.send(t_ns, &RobotFrame::Sensor(frame));
@@ -384,7 +427,11 @@ impl Robot {
     /// Hands a frame to the UART at `t_ns` (line faults applied on the way).
     fn send(&mut self, t_ns: u64, frame: &RobotFrame) {
         self.scratch.clear();
-        frame.write_wire(&mut self.scratch);
+        write_wire_with_version(
+            frame,
+            self.settings.hello.protocol_version,
+            &mut self.scratch,
+        );
         self.frame.clear();
         self.tx_line.send_frame(&self.scratch, &mut self.frame);
         self.queue_tx(t_ns, self.frame.len());

@@ -26,6 +26,8 @@ use std::path::Path;
 
 use horton_msgs::{LIMB_COUNT, SMA_COUNT};
 
+use crate::fixed::push_fixed;
+
 /// The file's name in the run's log directory.
 pub const FILE_NAME: &str = "sim_truth.csv";
 /// Fields per row.
@@ -72,15 +74,20 @@ pub fn header() -> String {
 
 /// Appends `row` and its newline to `out`.
 pub fn format_row(row: &TruthRow, out: &mut String) {
-    let _ = write!(out, "{},{:.*}", row.mono_ns, TIME_DECIMALS, row.time_s);
+    // push_fixed prints exactly what `{:.N}` would (crate::fixed), faster.
+    let _ = write!(out, "{},", row.mono_ns);
+    push_fixed(out, row.time_s, TIME_DECIMALS);
     for t in row.temps_c {
-        let _ = write!(out, ",{t:.TEMP_DECIMALS$}");
+        out.push(',');
+        push_fixed(out, t, TEMP_DECIMALS);
     }
     for u in row.duty {
-        let _ = write!(out, ",{u:.DUTY_DECIMALS$}");
+        out.push(',');
+        push_fixed(out, u, DUTY_DECIMALS);
     }
     for a in row.angles_deg {
-        let _ = write!(out, ",{a:.ANGLE_DECIMALS$}");
+        out.push(',');
+        push_fixed(out, a, ANGLE_DECIMALS);
     }
     out.push('\n');
 }

@@ -2,8 +2,10 @@
 //! timing, faults, catch-up and resume. No clock, no pty.
 //!
 //! Most tests make their point on an ideal robot (exact plant, perfect
-//! sensors, instant link: [`config`]); the realistic default profile has
-//! its own tests at the end.
+//! sensors, instant link: [`config`]) speaking protocol 1, so that its own
+//! bound does not enter (frames here are version 1: [`V1`]); the realistic
+//! default profile has its own tests at the end, and protocol 2's onboard
+//! bound its own tests too.
 
 use std::path::Path;
 
@@ -11,8 +13,25 @@ use horton_config::{Config, PerWire};
 use horton_msgs::{LIMB_COUNT, SMA_COUNT};
 use horton_plant::{Plant, SensorModel};
 use horton_protocol::{
-    CommandFrame, Decoder, FIXED_INVALID, HostFrame, RobotFrame, SensorFrame, WireFrame,
+    CommandFrame, Decoder, FIXED_INVALID, HostFrame, ModelFrame, RobotFrame, SensorFrame,
+    WireBound, write_wire_with_version,
 };
+
+/// Host frames as version 1 bytes (the robot of [`config`] speaks 1).
+trait V1 {
+    fn to_wire(&self) -> Vec<u8>;
+}
+impl V1 for HostFrame {
+    fn to_wire(&self) -> Vec<u8> {
+        let mut out = Vec::new();
+        write_wire_with_version(self, 1, &mut out);
+        out
+    }
+}
+
+fn v2_wire(frame: &HostFrame) -> Vec<u8> {
+    horton_protocol::WireFrame::to_wire(frame)
+}
 use horton_sim::faults::{SensorFault, SensorFaultEffect};
 use horton_sim::truth::TruthRow;
 use horton_sim::{Outbox, Robot, RobotSettings, plant_params};
@@ -32,6 +51,7 @@ fn default_config() -> Config {
 /// sensors are perfect, the link is instant.
 fn config() -> Config {
     let mut c = default_config();
+    c.robot.protocol_version = 1;
     c.sim.make_ideal();
     c.sim.serial_timing = false;
     c.sim.usb_latency_max_s = 0.0;
@@ -66,7 +86,7 @@ fn advance_in_periods(r: &mut Robot, until_ns: u64, out: &mut Outbox) {
 }
 
 fn frames(tx: &[u8]) -> Vec<RobotFrame> {
-    let mut d = Decoder::<RobotFrame>::new();
+    let mut d = Decoder::<RobotFrame>::with_version(1);
     let mut got = Vec::new();
     d.feed(tx, |f| got.push(f));
     got
@@ -100,7 +120,7 @@ fn boot_sends_a_delimiter_then_the_hello() {
     assert_eq!(out.tx[0], 0, "an idle delimiter first");
     match frames(&out.tx)[..] {
         [RobotFrame::Hello(h)] => {
-            assert_eq!(h.protocol_version, horton_protocol::PROTOCOL_VERSION);
+            assert_eq!(h.protocol_version, 1, "the config's version");
             assert_eq!((h.sma_count, h.limb_count), (10, 5));
             assert_eq!((h.hold_ms, h.period_ms), (20, 10));
         }
@@ -493,7 +513,7 @@ fn wire_ns(bytes: usize) -> u64 {
 /// each sensor frame with the instant it reached the host.
 fn timed_frames(r: &mut Robot, until_ns: u64) -> Vec<(SensorFrame, u64)> {
     let mut got = Vec::new();
-    let mut d = Decoder::<RobotFrame>::new();
+    let mut d = Decoder::<RobotFrame>::with_version(1);
     let mut out = Outbox::default();
     while r.next_wake_ns() <= until_ns {
         let t = r.next_wake_ns();
@@ -781,11 +801,13 @@ fn an_offset_adds_to_the_reading_and_a_flicker_toggles_a_stuck_one() {
 
 #[test]
 fn the_default_profile_reads_on_a_quarter_degree_grid_behind_the_lagged_bead() {
-    let c = default_config();
+    let mut c = default_config();
+    c.robot.protocol_version = 1; // full duty uncapped, as the test wants
+
     let s = RobotSettings::from_config(&c, RUN_START, BOOT).unwrap();
     let mut r = Robot::new(plant_params(&c), s, START, None).unwrap();
     let mut out = Outbox::default();
-    let mut d = Decoder::<RobotFrame>::new();
+    let mut d = Decoder::<RobotFrame>::with_version(1);
     let mut worst_below_truth: f64 = 0.0;
     for k in 0..100u64 {
         let stamp = START + k * 10 * MS;
@@ -866,4 +888,57 @@ fn held_back_frames_arrive_together_at_the_window_end_with_their_own_clock() {
     // Order kept: robot sequence numbers rise along the arrivals.
     assert!(arrivals.windows(2).all(|w| w[0].1.seq < w[1].1.seq));
     assert!(r.counters().frames_held_back >= 9);
+}
+
+/// Protocol 2: the robot's own bound (services/horton-sim/src/onboard.rs)
+/// on the ideal robot: nothing is driven before the model frame, then full
+/// duty is cut to the bound from each reading, bit 15 says the model is held.
+#[test]
+fn protocol_2_drives_nothing_without_the_model_and_caps_full_duty_with_it() {
+    let mut c = config();
+    c.robot.protocol_version = 2;
+    let s = RobotSettings::from_config(&c, RUN_START, BOOT).unwrap();
+    let mut r = Robot::new(plant_params(&c), s, START, None).unwrap();
+    let mut out = Outbox::default();
+    let full = v2_wire(&HostFrame::Command(CommandFrame::from_duty(
+        1,
+        &[1.0; SMA_COUNT],
+    )));
+    r.receive(START + 5 * MS, &full, &mut out);
+    assert_eq!(r.duty(), [0.0; SMA_COUNT], "driven without a model frame");
+    // u_max = 0.5 - 0.0 T: half duty at any reading.
+    let half = WireBound {
+        switch_c: 0.0,
+        hot_k0: 0.5,
+        hot_k1: 0.0,
+        cold_k0: 0.5,
+        cold_k1: 0.0,
+    };
+    let model = ModelFrame {
+        horizon_ms: 20,
+        wires: [half; SMA_COUNT],
+    };
+    r.receive(
+        START + 6 * MS,
+        &v2_wire(&HostFrame::Model(Box::new(model))),
+        &mut out,
+    );
+    r.receive(START + 7 * MS, &full, &mut out);
+    // The caps come from the reading at START (the latest), one count less.
+    assert_eq!(r.duty(), [0.4999; SMA_COUNT]);
+    out.clear();
+    r.advance_to(START + 15 * MS, &mut out);
+    let mut d = Decoder::<RobotFrame>::new();
+    let mut held = Vec::new();
+    d.feed(&out.tx, |f| {
+        if let RobotFrame::Sensor(s) = f {
+            held.push(s.valid & horton_protocol::SENSOR_MODEL_HELD_BIT != 0);
+        }
+    });
+    assert_eq!(held, [true], "one sensor frame, saying the model is held");
+    let ((models, cuts, _), holds) = r.onboard_counts();
+    assert!(holds && models == 1 && cuts == SMA_COUNT as u64);
+    // Commands stop: the hold zeroes every output (the caps do not keep it).
+    r.advance_to(START + 40 * MS, &mut out);
+    assert_eq!(r.duty(), [0.0; SMA_COUNT]);
 }

@@ -5,7 +5,7 @@
 mod pairing;
 
 use clap::Parser;
-use horton_bus::{Bus, Waiter, Wake, monotonic_ns};
+use horton_bus::{Bus, Waiter, Wake, monotonic_ns, realtime};
 use horton_msgs::{ArmState, PoseCommand, SafeCommand, SensorSample, SupervisorState};
 use horton_safety::Supervisor;
 use pairing::Pairing;
@@ -62,6 +62,8 @@ fn run(args: Args) -> Result<(), (u8, String)> {
         namespace: ns,
     } = horton_config::load_for_service(args.config.as_deref())
         .map_err(|e| (horton_exit::BAD_CONFIG, e.to_string()))?;
+    let rt = &config.services.supervisor;
+    realtime::apply("horton-supervisor", rt.rt_priority, rt.locks_memory());
     let mut supervisor = Supervisor::new(
         config.thermal_models(),
         config.supervisor_limits(),
@@ -129,9 +131,16 @@ fn run(args: Args) -> Result<(), (u8, String)> {
         }
         if let Some(state) = arm_sub.latest().map_err(bus_err)? {
             apply_arm_state(&mut supervisor, state);
+            // Lockstep: the run starts only once the launcher's arm state is
+            // in force here (docs/ARCHITECTURE.md section 11).
+            if let Some(clock) = horton_bus::lockstep::global()
+                && !clock.is_ready(horton_bus::lockstep::Slot::Supervisor)
+            {
+                clock.report(horton_bus::lockstep::Slot::Supervisor, u64::MAX);
+            }
         }
         sensor_sub
-            .drain(|s| answers.extend(pairing.on_sensor(s, monotonic_ns())))
+            .drain(|s| answers.extend(pairing.on_sensor(s, monotonic_ns()).into_iter().flatten()))
             .map_err(bus_err)?;
         pose_sub
             .drain(|c| answers.extend(pairing.on_pose_cmd(c)))

@@ -4,6 +4,12 @@
 //! command that answers it (same `sensor_seq`, stamped after the sample), or
 //! all zeros when none came within the wait, or when a newer sample
 //! superseded it. Pure: times are passed in.
+//!
+//! The supervisor takes the sensor queue before the pose queue, so a sample
+//! and its answer that both arrive between the two are seen answer first:
+//! the newest such answer is kept until its sample comes. Otherwise that
+//! sample would wait out `pose_cmd_wait_s` and get zeros; in lockstep, where
+//! the time stands still, the run would stall (docs/ARCHITECTURE.md section 11).
 
 use horton_msgs::{PoseCommand, SensorSample};
 
@@ -13,6 +19,8 @@ pub type Answer = (SensorSample, Option<PoseCommand>);
 #[derive(Debug, Clone)]
 pub struct Pairing {
     pending: Option<(SensorSample, u64)>,
+    /// A pose command that came before the sample it answers.
+    early: Option<PoseCommand>,
     wait_ns: u64,
 }
 
@@ -20,25 +28,33 @@ impl Pairing {
     pub fn new(wait_ns: u64) -> Self {
         Self {
             pending: None,
+            early: None,
             wait_ns,
         }
     }
 
-    /// A new sample: the one still waiting (if any) is answered with zeros.
-    pub fn on_sensor(&mut self, sample: SensorSample, now_ns: u64) -> Option<Answer> {
+    /// A new sample: the one still waiting (if any) is answered with zeros;
+    /// the new one at once if its command came first.
+    pub fn on_sensor(&mut self, sample: SensorSample, now_ns: u64) -> [Option<Answer>; 2] {
         let superseded = self.pending.take().map(|(s, _)| (s, None));
         self.pending = Some((sample, now_ns));
-        superseded
+        let early = self.early.take().and_then(|cmd| self.on_pose_cmd(cmd));
+        [superseded, early]
     }
 
-    /// A pose command: answers the pending sample if it is the one it names.
+    /// A pose command: answers the pending sample if it is the one it names;
+    /// kept for a sample not seen yet.
     pub fn on_pose_cmd(&mut self, cmd: PoseCommand) -> Option<Answer> {
         match self.pending {
             Some((s, _)) if cmd.sensor_seq == s.seq && cmd.stamp_ns >= s.stamp_ns => {
                 self.pending = None;
                 Some((s, Some(cmd)))
             }
-            _ => None,
+            Some((s, _)) if cmd.sensor_seq <= s.seq => None,
+            _ => {
+                self.early = Some(cmd);
+                None
+            }
         }
     }
 
@@ -83,7 +99,7 @@ mod tests {
     #[test]
     fn a_matching_command_answers_its_sample_once() {
         let mut p = Pairing::new(5_000_000);
-        assert!(p.on_sensor(sample(1, 100), 100).is_none());
+        assert_eq!(p.on_sensor(sample(1, 100), 100), [None, None]);
         let (s, c) = p.on_pose_cmd(cmd(1, 200)).unwrap();
         assert_eq!((s.seq, c.unwrap().sensor_seq), (1, 1));
         assert!(
@@ -123,8 +139,33 @@ mod tests {
     fn a_newer_sample_supersedes_the_pending_one() {
         let mut p = Pairing::new(5_000_000);
         p.on_sensor(sample(4, 0), 0);
-        let (s, c) = p.on_sensor(sample(5, 10), 10).unwrap();
+        let [superseded, early] = p.on_sensor(sample(5, 10), 10);
+        assert!(early.is_none());
+        let (s, c) = superseded.unwrap();
         assert_eq!((s.seq, c), (4, None));
         assert!(p.on_pose_cmd(cmd(5, 20)).is_some());
+    }
+
+    #[test]
+    fn a_command_seen_before_its_sample_answers_it_when_it_comes() {
+        let mut p = Pairing::new(5_000_000);
+        p.on_sensor(sample(6, 0), 0);
+        assert!(p.on_pose_cmd(cmd(6, 10)).is_some());
+        // Sample 7 and its answer both queued; the answer is taken first.
+        assert!(p.on_pose_cmd(cmd(7, 30)).is_none());
+        let [superseded, early] = p.on_sensor(sample(7, 20), 40);
+        assert!(superseded.is_none());
+        let (s, c) = early.expect("answered at once");
+        assert_eq!((s.seq, c.unwrap().sensor_seq), (7, 7));
+        assert_eq!(p.time_left_ns(40), None, "nothing left waiting");
+        // A kept command older than the sample it names answers nothing.
+        assert!(p.on_pose_cmd(cmd(8, 50)).is_none());
+        let [_, early] = p.on_sensor(sample(8, 60), 60);
+        assert!(early.is_none(), "stamped before the sample");
+        assert!(p.on_time(60 + 5_000_000).is_some());
+        // Nor does a command for a sample already answered.
+        p.on_sensor(sample(9, 100), 100);
+        assert!(p.on_pose_cmd(cmd(8, 110)).is_none());
+        assert!(p.on_pose_cmd(cmd(9, 120)).is_some());
     }
 }

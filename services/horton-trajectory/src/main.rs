@@ -3,11 +3,15 @@
 //! (`$HORTON_RUN_START_NS`), so a restarted player picks up where the run is.
 
 use clap::Parser;
+use horton_bus::lockstep::Slot;
 use horton_bus::{Bus, Waiter, Wake, monotonic_ns, run_start_ns};
 use horton_msgs::Setpoint;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
+
+/// In a lockstep run, the longest sleep (wall time) before looking at signals.
+const LOCKSTEP_SLICE_NS: u64 = 20_000_000;
 
 #[derive(Parser)]
 #[command(
@@ -66,7 +70,12 @@ fn run(loaded: horton_config::ServiceConfig) -> Result<(), String> {
     );
     let mut seq = 0u64;
     let mut next_ns = monotonic_ns();
+    let lockstep = horton_bus::lockstep::global();
+    // Installs the signal handlers the lockstep sleep below relies on.
+    let _ = horton_bus::termination_requested();
     loop {
+        // Read before "now": a clock step after it ends the sleep at once.
+        let generation = lockstep.map_or(0, |c| c.generation());
         let now = monotonic_ns();
         if now >= next_ns {
             let t_s = now.saturating_sub(start_ns) as f64 / 1e9;
@@ -87,7 +96,20 @@ fn run(loaded: horton_config::ServiceConfig) -> Result<(), String> {
             }
         }
         let sleep = Duration::from_nanos(next_ns.saturating_sub(monotonic_ns()));
-        if waiter.wait(sleep).map_err(e)? == Wake::Stop {
+        if let Some(clock) = lockstep {
+            // Lockstep: tell the simulator the next deadline, then sleep
+            // until it moves the clock (docs/ARCHITECTURE.md section 11).
+            clock.report(Slot::Trajectory, next_ns);
+            let wall_ns = if clock.started() {
+                LOCKSTEP_SLICE_NS
+            } else {
+                (sleep.as_nanos() as u64).min(LOCKSTEP_SLICE_NS)
+            };
+            clock.wait_generation(generation, wall_ns);
+            if horton_bus::termination_requested() {
+                break;
+            }
+        } else if waiter.wait(sleep).map_err(e)? == Wake::Stop {
             break;
         }
     }

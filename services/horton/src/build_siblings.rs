@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 /// Every service binary the launcher may start.
-pub const SERVICE_BINARIES: [&str; 7] = [
+pub const SERVICE_BINARIES: [&str; 9] = [
     "horton-sim",
     "horton-hil",
     "horton-driver",
@@ -14,6 +14,8 @@ pub const SERVICE_BINARIES: [&str; 7] = [
     "horton-logger",
     "horton-trajectory",
     "horton-controller",
+    "horton-zenoh",
+    "horton-foxglove",
 ];
 
 /// The directory holding this executable (and its siblings).

@@ -1,7 +1,14 @@
 //! `horton`: the launcher and the tools of the Horton control stack.
 
 mod build_siblings;
+mod calibrate;
+mod mcap_export;
 mod ops;
+mod paper;
+mod plot;
+mod recorded_run;
+mod replay;
+mod top;
 mod up;
 mod verify;
 
@@ -42,12 +49,18 @@ enum Command {
         /// Where logs and the ground truth go [default: runs/<UTC time>].
         #[arg(long, value_name = "DIR")]
         log_dir: Option<PathBuf>,
-        /// Run this pose controller instead of horton-controller (one string, split like a shell).
+        /// Run this pose controller instead of horton-controller (one string, split like a shell);
+        /// `none`: no local controller (e.g. a remote one through the Zenoh bridge).
         #[arg(long, value_name = "'CMD ARGS'")]
         controller: Option<String>,
         /// Use the robot already on this serial port; no simulator is started.
         #[arg(long, value_name = "PATH")]
         port: Option<String>,
+        /// Run on the simulator's clock, stepped only when the stack has answered: a run
+        /// takes as long as its computation, and --duration counts simulated seconds
+        /// (robot.port = "sim" only).
+        #[arg(long)]
+        lockstep: bool,
     },
     /// Show the services of the running stack: pid, state, restarts, uptime, last exit.
     Ps {
@@ -104,6 +117,86 @@ enum Command {
         #[arg(long)]
         config: Option<PathBuf>,
     },
+    /// Feed a recording's sensor and pose_cmd samples through the supervisor's
+    /// gate again and compare with its safe_cmd bit for bit (exit 0 identical,
+    /// 1 with the first differing sample); with --config, what that config's
+    /// bound would have been, per wire.
+    Replay {
+        /// The log file, e.g. runs/<time>/horton.hlog.
+        logfile: PathBuf,
+        /// Another config: per wire, the bound (mean/min u_max) and time limited, old vs new.
+        #[arg(long)]
+        config: Option<PathBuf>,
+    },
+    /// Draw the paper's Fig. 4 from a recording: limb angles and setpoints,
+    /// wire temperatures against T_max with the bound's active intervals,
+    /// duties requested and applied.
+    Plot {
+        /// The log file, e.g. runs/<time>/horton.hlog.
+        logfile: PathBuf,
+        /// The picture to write (PNG, or SVG with --svg).
+        #[arg(long, value_name = "FILE")]
+        out: PathBuf,
+        /// Write SVG instead of PNG.
+        #[arg(long)]
+        svg: bool,
+    },
+    /// Write RUN_DIR/paper.md: the paper's reported outcomes beside this
+    /// run's, from its horton.hlog and sim_truth.csv.
+    Paper {
+        /// A run's log directory (holds horton.hlog and sim_truth.csv).
+        run_dir: PathBuf,
+    },
+    /// Fit each wire's model on the robot, the stack in the loop, and write
+    /// the config with the new [[sma]] models and [supervisor.uncertainty].
+    ///
+    /// Per wire in turn: held duty steps (each cut at the ceiling, the
+    /// supervisor gating them with the prior model), then a cool-down.
+    /// Exit code 0: written; 1: a fit fails or the new config fails verify
+    /// (nothing written); 2: bad config or arguments; 3: the stack failed.
+    Calibrate {
+        /// Config file [default: $HORTON_CONFIG, else config/horton.toml]
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Where the calibrated config goes.
+        #[arg(long, value_name = "FILE")]
+        out: PathBuf,
+        /// The wires to calibrate, comma-separated [default: all ten].
+        #[arg(long, value_delimiter = ',', value_name = "L1+,S1-")]
+        wires: Option<Vec<String>>,
+        /// No step is held once the wire reads this (C); below T_max.
+        #[arg(long, default_value_t = 70.0, value_name = "C")]
+        ceiling_c: f64,
+        /// Where the run's logs go [default: runs/calibrate-<unix time>].
+        #[arg(long, value_name = "DIR")]
+        log_dir: Option<PathBuf>,
+        /// On the simulator, run in real time even when `horton up --lockstep` exists.
+        #[arg(long)]
+        real_time: bool,
+    },
+    /// The excitation as a pose controller (started by `horton calibrate`).
+    #[command(hide = true)]
+    CalibrateExcite {
+        #[arg(long, value_delimiter = ',')]
+        wires: Vec<String>,
+        #[arg(long)]
+        ceiling_c: f64,
+        #[arg(long)]
+        progress: PathBuf,
+        #[arg(long)]
+        spans: PathBuf,
+    },
+    /// A live view of the running stack: wires against T_max, limbs against
+    /// their setpoints, loop rate and latency, services; keys e (e-stop),
+    /// a (arm, asks y/n), d (disarm), q (quit).
+    Top {
+        /// Namespace [default: $HORTON_NS, else the config's]
+        #[arg(long)]
+        ns: Option<String>,
+        /// Config [default: the running stack's copy in its log directory]
+        #[arg(long)]
+        config: Option<PathBuf>,
+    },
     /// Work with a run's recording (`horton.hlog` in its log directory).
     Log {
         #[command(subcommand)]
@@ -113,11 +206,16 @@ enum Command {
 
 #[derive(Subcommand)]
 enum LogCommand {
-    /// Write one CSV per topic (header row, one column per array element).
+    /// Write one CSV per topic (header row, one column per array element),
+    /// or (`--mcap`) one MCAP file with a JSON channel per topic.
+    #[command(group(clap::ArgGroup::new("format").required(true).args(["out_dir", "mcap"])))]
     Export {
         /// Directory for sensor.csv, setpoint.csv, pose_cmd.csv, safe_cmd.csv, driver_stats.csv.
         #[arg(long = "csv", value_name = "OUT_DIR")]
-        out_dir: PathBuf,
+        out_dir: Option<PathBuf>,
+        /// MCAP file to write (JSON messages with JSON schemas; opens in Foxglove).
+        #[arg(long, value_name = "OUT.mcap")]
+        mcap: Option<PathBuf>,
         /// The log file, e.g. runs/<time>/horton.hlog.
         logfile: PathBuf,
     },
@@ -133,6 +231,7 @@ fn main() -> ExitCode {
             log_dir,
             controller,
             port,
+            lockstep,
         } => {
             if let Some(d) = duration
                 && !(d.is_finite() && d > 0.0)
@@ -146,6 +245,7 @@ fn main() -> ExitCode {
                 log_dir,
                 controller,
                 port,
+                lockstep,
             })
         }
         Command::Ps { ns, config } => {
@@ -168,11 +268,67 @@ fn main() -> ExitCode {
             ns,
             config,
         } => control(ns, config, up::control::Request::Swap { service, argv }),
+        Command::Replay { logfile, config } => replay::run(&logfile, config.as_deref()),
+        Command::Plot { logfile, out, svg } => plot::run(&logfile, &out, svg),
+        Command::Paper { run_dir } => paper::run(&run_dir),
+        Command::Top { ns, config } => report(
+            ops::namespace(ns, config.as_deref()).and_then(|ns| top::run(&ns, config.as_deref())),
+        ),
         Command::Log {
-            command: LogCommand::Export { out_dir, logfile },
-        } => run_log_export(out_dir, logfile),
+            command:
+                LogCommand::Export {
+                    out_dir,
+                    mcap,
+                    logfile,
+                },
+        } => match (out_dir, mcap) {
+            (Some(out_dir), _) => run_log_export(out_dir, logfile),
+            (None, Some(mcap)) => run_mcap_export(mcap, logfile),
+            (None, None) => unreachable!("clap requires --csv or --mcap"),
+        },
+        Command::Calibrate {
+            config,
+            out,
+            wires,
+            ceiling_c,
+            log_dir,
+            real_time,
+        } => calibrate::run(calibrate::CalibrateArgs {
+            config,
+            out,
+            wires,
+            ceiling_c,
+            log_dir,
+            real_time,
+            lockstep_available: up_has_lockstep(),
+        }),
+        Command::CalibrateExcite {
+            wires,
+            ceiling_c,
+            progress,
+            spans,
+        } => match calibrate::parse_wires(&wires) {
+            Ok(wires) => calibrate::excite::run(calibrate::excite::ExciteArgs {
+                wires,
+                ceiling_c,
+                progress,
+                spans,
+            }),
+            Err(e) => {
+                eprintln!("horton calibrate-excite: {e}");
+                horton_exit::BAD_CONFIG
+            }
+        },
     };
     ExitCode::from(code)
+}
+
+/// Whether `horton up` takes `--lockstep` (calibrate uses it on the simulator).
+fn up_has_lockstep() -> bool {
+    use clap::CommandFactory;
+    Cli::command()
+        .find_subcommand("up")
+        .is_some_and(|up| up.get_arguments().any(|a| a.get_id() == "lockstep"))
 }
 
 fn control(ns: Option<String>, config: Option<PathBuf>, request: up::control::Request) -> u8 {
@@ -216,6 +372,41 @@ fn run_log_export(out_dir: PathBuf, logfile: PathBuf) -> u8 {
     }
 }
 
+fn run_mcap_export(out: PathBuf, logfile: PathBuf) -> u8 {
+    let log = match std::fs::File::open(&logfile) {
+        Ok(f) => std::io::BufReader::new(f),
+        Err(e) => {
+            eprintln!("horton log export: cannot open {}: {e}", logfile.display());
+            return horton_exit::BAD_CONFIG;
+        }
+    };
+    let file = match std::fs::File::create(&out) {
+        Ok(f) => std::io::BufWriter::new(f),
+        Err(e) => {
+            eprintln!("horton log export: cannot create {}: {e}", out.display());
+            return horton_exit::VERIFY_FAILED;
+        }
+    };
+    match mcap_export::export_mcap(log, file) {
+        Ok(summary) => {
+            for (topic, n) in summary.messages.iter() {
+                println!("{}: {n} messages", topic.suffix());
+            }
+            println!(
+                "{} session(s), {} damaged span(s) skipped -> {}",
+                summary.sessions,
+                summary.skipped,
+                out.display()
+            );
+            horton_exit::OK
+        }
+        Err(e) => {
+            eprintln!("horton log export: {}: {e}", logfile.display());
+            horton_exit::VERIFY_FAILED
+        }
+    }
+}
+
 fn run_verify(config: Option<PathBuf>) -> u8 {
     let path = horton_config::resolve_path(config.as_deref());
     let config = match horton_config::load(&path) {
@@ -232,6 +423,14 @@ fn run_verify(config: Option<PathBuf>) -> u8 {
         path.display(),
         verify::render(&report, cost.as_deref()).trim_end()
     );
+    if config.robot.port == "sim" {
+        println!(
+            "\nthe simulated robot against the declared box (the guarantee covers it where inside):"
+        );
+        for line in verify::sim_against_box(&config) {
+            println!("  {line}");
+        }
+    }
     let failures = verify::failures(&report, cost.as_deref());
     if failures.is_empty() {
         horton_exit::OK

@@ -1,5 +1,6 @@
 //! `horton verify`: the supervisor's safety conditions, one row per wire.
 
+use horton_config::Config;
 use horton_safety::{VerifyReport, WireConservatism};
 
 fn opt_c(x: Option<f64>) -> String {
@@ -144,6 +145,7 @@ mod tests {
                 reading_c: 0.6,
                 sensor_lag_s: 0.1,
                 link_latency_s: 0.0,
+                rest_spread_c: None,
             },
             ..SupervisorLimits::default()
         };
@@ -188,5 +190,93 @@ mod tests {
             "{f:?}"
         );
         assert!(!render(&report, None).contains("every wire passes"));
+    }
+}
+
+/// The simulated robot against the declared box, one line per kind of
+/// uncertainty: the guarantee holds for the simulator only where it is
+/// inside. (A test may put it outside on purpose; a user should know.)
+pub fn sim_against_box(config: &Config) -> Vec<String> {
+    let sim = &config.sim;
+    let u = &config.supervisor.uncertainty;
+    let sensor_c: [f64; horton_msgs::SMA_COUNT] =
+        std::array::from_fn(|i| 3.0 * sim.temp_noise_c.get(i) + sim.temp_quant_c.get(i));
+    let sensor_max_c = sensor_c.iter().fold(0.0f64, |m, x| m.max(*x));
+    let rows = [
+        ("a2_mismatch", sim.a2_mismatch.max_abs(), "a2_rel", u.a2_rel),
+        (
+            "tau_mismatch",
+            sim.tau_mismatch.max_abs(),
+            "tau_rel",
+            u.tau_rel,
+        ),
+        (
+            "ambient_offset_c",
+            sim.ambient_offset_c.max_abs(),
+            "ambient_c",
+            u.ambient_c,
+        ),
+        (
+            "3 temp_noise_c + temp_quant_c",
+            sensor_max_c,
+            "reading_c",
+            u.reading_c,
+        ),
+        (
+            "temp_lag_s",
+            sim.temp_lag_s.max_abs(),
+            "sensor_lag_s",
+            u.sensor_lag_s,
+        ),
+        (
+            "usb_latency_max_s",
+            sim.usb_latency_max_s,
+            "link_latency_s",
+            u.link_latency_s,
+        ),
+    ];
+    let mut out: Vec<String> = rows
+        .iter()
+        .map(|(sim_key, worst, box_key, declared)| {
+            let verdict = if worst <= declared { "inside" } else { "OUTSIDE" };
+            format!("sim.{sim_key} {worst:.4} vs supervisor.uncertainty.{box_key} {declared:.4}: {verdict}")
+        })
+        .collect();
+    if let Some(spread_c) = u.rest_spread_c {
+        let offsets = sim.ambient_offset_c.values();
+        let lo = offsets.iter().copied().fold(f64::INFINITY, f64::min);
+        let hi = offsets.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let verdict = if hi - lo <= spread_c {
+            "inside"
+        } else {
+            "OUTSIDE"
+        };
+        out.push(format!(
+            "sim.ambient_offset_c spread {:.4} vs supervisor.uncertainty.rest_spread_c {spread_c:.4}: {verdict}",
+            hi - lo
+        ));
+    }
+    out
+}
+
+#[cfg(test)]
+mod sim_box_tests {
+    use super::*;
+
+    #[test]
+    fn the_default_simulator_is_inside_its_box_and_an_edit_is_not() {
+        let path =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/horton.toml");
+        let mut config = horton_config::load(&path).expect("the default config loads");
+        let lines = sim_against_box(&config);
+        assert!(lines.iter().all(|l| l.ends_with(": inside")), "{lines:#?}");
+        config.sim.usb_latency_max_s = 0.003;
+        let lines = sim_against_box(&config);
+        let outside: Vec<_> = lines.iter().filter(|l| l.ends_with("OUTSIDE")).collect();
+        assert_eq!(outside.len(), 1, "{lines:#?}");
+        assert!(
+            outside[0].starts_with("sim.usb_latency_max_s"),
+            "{outside:?}"
+        );
     }
 }

@@ -77,6 +77,7 @@ impl Scenario {
                 reading_c: 0.6,
                 sensor_lag_s: 0.1,
                 link_latency_s: 0.0,
+                rest_spread_c: None,
             },
             truth,
             sensor_lag_s: [0.1; SMA_COUNT],
@@ -125,6 +126,7 @@ impl Scenario {
             } else {
                 rng.random_range(0.0..0.003)
             },
+            rest_spread_c: None,
         };
         let models = core::array::from_fn(|_| {
             let tau = rng.random_range(0.5..10.0);

@@ -1,15 +1,15 @@
 //! CLOCK_MONOTONIC, the time base every Horton process shares (the same call
-//! as horton-bus's, copied so that the robot does not link the bus).
+//! as horton-bus's, so that the robot does not link the bus). In a lockstep
+//! run it is the virtual clock this simulator moves (crates/horton-lockstep).
 
-/// Now, in CLOCK_MONOTONIC nanoseconds.
+/// Now, in CLOCK_MONOTONIC nanoseconds (the lockstep clock in a lockstep run).
 pub fn monotonic_ns() -> u64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: clock_gettime writes into the timespec we own.
-    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
-    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+    horton_lockstep::now_ns()
+}
+
+/// The lockstep run's clock, if this is one (`$HORTON_LOCKSTEP_CLOCK`).
+pub fn lockstep() -> Option<&'static horton_lockstep::Clock> {
+    horton_lockstep::global()
 }
 
 /// Set by the launcher (horton-bus's `RUN_START_ENV`): the run's start, so

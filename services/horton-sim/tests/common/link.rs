@@ -83,9 +83,36 @@ impl Link {
         }
     }
 
+    /// Protocol 2's model frame, as a fixture that caps nothing (u_max = 1e6
+    /// at every reading, a 1 s horizon): these tests are about the robot's
+    /// timing and hold, not its own bound (services/horton-sim/src/onboard.rs
+    /// and its tests are).
+    pub fn send_permissive_model(&mut self) {
+        let wire = horton_protocol::WireBound {
+            switch_c: 0.0,
+            hot_k0: 1e6,
+            hot_k1: 0.0,
+            cold_k0: 1e6,
+            cold_k1: 0.0,
+        };
+        self.send(&HostFrame::Model(Box::new(horton_protocol::ModelFrame {
+            horizon_ms: 1000,
+            wires: [wire; 10],
+        })));
+    }
+
     /// Asks for a hello every 200 ms, as the driver does (the first answer
-    /// can be the run that the resync after opening drops).
+    /// can be the run that the resync after opening drops); then, as the
+    /// driver does in protocol 2, sends the (permissive) model frame.
     pub fn hello(&mut self) -> Hello {
+        let h = self.hello_only();
+        if h.protocol_version >= 2 {
+            self.send_permissive_model();
+        }
+        h
+    }
+
+    fn hello_only(&mut self) -> Hello {
         let deadline = Instant::now() + Duration::from_secs(5);
         loop {
             self.send(&HostFrame::HelloRequest);

@@ -15,8 +15,14 @@ pub struct ChildEnv {
     pub namespace: String,
     pub config_path: PathBuf,
     pub log_dir: PathBuf,
-    /// CLOCK_MONOTONIC ns at the launcher's start: the run's time origin.
+    /// CLOCK_MONOTONIC ns at the launcher's start: the run's time origin
+    /// (in lockstep, simulated time 0 on the lockstep clock).
     pub run_start_ns: u64,
+    /// Lockstep: the clock file every child reads its time from.
+    pub lockstep_clock: Option<PathBuf>,
+    /// This user's iceoryx2 config, for children that do not build it
+    /// themselves (the Python controller): `horton_bus::ICEORYX_CONFIG_ENV`.
+    pub iceoryx_config: PathBuf,
 }
 
 pub fn signal_name(sig: i32) -> String {
@@ -96,11 +102,16 @@ impl Spawner for Children {
         let err = out.try_clone().map_err(|e| e.to_string())?;
         let launcher_pid = std::process::id() as libc::pid_t;
         let mut cmd = Command::new(&spec.program);
+        match &env.lockstep_clock {
+            Some(path) => cmd.env(horton_bus::lockstep::CLOCK_ENV, path),
+            None => cmd.env_remove(horton_bus::lockstep::CLOCK_ENV),
+        };
         cmd.args(&spec.args)
             .env(horton_config::NAMESPACE_ENV, &env.namespace)
             .env(horton_config::CONFIG_ENV, &env.config_path)
             .env("HORTON_LOG_DIR", &env.log_dir)
             .env(horton_bus::RUN_START_ENV, env.run_start_ns.to_string())
+            .env(horton_bus::ICEORYX_CONFIG_ENV, &env.iceoryx_config)
             .stdin(Stdio::null())
             .stdout(out)
             .stderr(err)

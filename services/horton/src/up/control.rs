@@ -1,5 +1,5 @@
 //! The control channel from a second terminal to a running `horton up`: a
-//! Unix stream socket at `/tmp/horton-run/<ns>/control.sock`, one JSON
+//! Unix stream socket at `<run dir>/control.sock` (`horton_bus::run_state`), one JSON
 //! request line and one JSON reply line per connection. Clients are served on
 //! their own threads; the launcher's tick takes the requests that have
 //! arrived (see `ControlServer`). The CLI (`horton arm`, `disarm`, `estop`, `swap`) is the client.
@@ -46,8 +46,10 @@ impl Reply {
     }
 }
 
-pub fn socket_path(namespace: &str) -> PathBuf {
-    state_file::dir(namespace).join("control.sock")
+pub fn socket_path(namespace: &str) -> Result<PathBuf, String> {
+    Ok(state_file::dir(namespace)
+        .map_err(|e| e.to_string())?
+        .join("control.sock"))
 }
 
 /// One request from a client and the way back to it.
@@ -80,9 +82,9 @@ const ANSWER_TIMEOUT: Duration = Duration::from_secs(12);
 impl ControlServer {
     /// Binds the namespace's socket (a stale one from a killed launcher is replaced).
     pub fn bind(namespace: &str) -> Result<Self, String> {
-        let path = socket_path(namespace);
-        std::fs::create_dir_all(state_file::dir(namespace))
-            .map_err(|e| format!("cannot create {}: {e}", path.display()))?;
+        let path = horton_bus::run_state::create_run_dir(namespace)
+            .map_err(|e| e.to_string())?
+            .join("control.sock");
         let _ = std::fs::remove_file(&path);
         let listener = UnixListener::bind(&path)
             .map_err(|e| format!("cannot listen on {}: {e}", path.display()))?;
@@ -137,7 +139,7 @@ impl Drop for ControlServer {
 
 /// Sends `request` to the launcher of `namespace` and returns its reply.
 pub fn send(namespace: &str, request: &Request) -> Result<Reply, String> {
-    let path = socket_path(namespace);
+    let path = socket_path(namespace)?;
     let stream = UnixStream::connect(&path).map_err(|e| {
         format!(
             "no horton up is answering in namespace {namespace} ({}: {e})",
@@ -190,7 +192,7 @@ mod tests {
         let ns = format!("control_slow_{}", std::process::id());
         let server = ControlServer::bind(&ns).unwrap();
         // Connects and never sends a line.
-        let _silent = UnixStream::connect(socket_path(&ns)).unwrap();
+        let _silent = UnixStream::connect(socket_path(&ns).unwrap()).unwrap();
         let client = std::thread::spawn({
             let ns = ns.clone();
             move || send(&ns, &Request::Arm)
@@ -233,7 +235,7 @@ mod tests {
         pending.answer(Reply::ok("stopped"));
         assert_eq!(client.join().unwrap().unwrap(), Reply::ok("stopped"));
         drop(server);
-        assert!(!socket_path(&ns).exists());
+        assert!(!socket_path(&ns).unwrap().exists());
         state_file::remove(&ns);
     }
 }

@@ -13,13 +13,17 @@ use std::time::Duration;
 
 use super::control::{Reply, Request};
 
-/// The order in which services stop: the controller first, then the driver
-/// (which sends zeros on its way out), then the rest, the robot last.
-pub const STOP_ORDER: [&str; 6] = [
+/// The order in which services stop: the controller first (and the Zenoh
+/// bridge, which carries remote pose commands), then the driver (which sends
+/// zeros on its way out), then the rest, the robot last. `zenoh` and
+/// `foxglove` run only when enabled in `[services.*]`.
+pub const STOP_ORDER: [&str; 8] = [
     "controller",
+    "zenoh",
     "driver",
     "trajectory",
     "supervisor",
+    "foxglove",
     "logger",
     "sim",
 ];
@@ -645,8 +649,9 @@ mod tests {
         Duration::from_millis(n)
     }
 
-    /// The sim stack in start order, every service `always` but the controller
-    /// `on-failure` (the config's defaults), with `edit` applied to the policies.
+    /// The sim stack in start order with both bridges enabled, every service
+    /// `always` but the controller `on-failure` (the config's defaults), with
+    /// `edit` applied to the policies.
     fn stack_with(edit: impl Fn(&'static str, &mut ServicePolicy)) -> (Stack, FakeSpawner) {
         let defaults = horton_config::ServicesConfig::default();
         let order = [
@@ -656,15 +661,21 @@ mod tests {
             "driver",
             "trajectory",
             "controller",
+            "zenoh",
+            "foxglove",
         ];
         let specs: Vec<ServiceSpec> = order
             .iter()
             .map(|&name| {
-                let mut p = defaults
-                    .iter()
-                    .find(|(n, _)| *n == name)
-                    .map(|(_, p)| p.clone())
-                    .unwrap();
+                let mut p = match name {
+                    "zenoh" => defaults.zenoh.policy(),
+                    "foxglove" => defaults.foxglove.policy(),
+                    _ => defaults
+                        .iter()
+                        .find(|(n, _)| *n == name)
+                        .map(|(_, p)| p.clone())
+                        .unwrap(),
+                };
                 p.backoff_s = 0.05;
                 p.backoff_max_s = 0.4;
                 edit(name, &mut p);
@@ -997,7 +1008,8 @@ mod tests {
             Exit::Signal(SIGKILL),
             ms(4001),
         );
-        assert_eq!(sp.calls.last(), Some(&Call::Term("driver")));
+        // The next in the stop order is asked to stop at once.
+        assert_eq!(sp.calls.last(), Some(&Call::Term(STOP_ORDER[1])));
     }
 
     #[test]

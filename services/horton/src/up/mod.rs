@@ -3,6 +3,7 @@
 
 pub mod child;
 pub mod control;
+pub mod lockstep;
 pub mod machine;
 pub mod state_file;
 pub mod status;
@@ -27,6 +28,8 @@ pub struct UpArgs {
     pub log_dir: Option<PathBuf>,
     pub controller: Option<String>,
     pub port: Option<String>,
+    /// Run on the simulator's virtual clock (`--lockstep`; `duration_s` is simulated).
+    pub lockstep: bool,
 }
 
 fn new_run_dir() -> PathBuf {
@@ -158,6 +161,8 @@ fn specs(config: &Config, args: &UpArgs, log_dir: &Path) -> Result<Vec<ServiceSp
         policy: p.trajectory.clone(),
     });
     let (program, cargs) = match &args.controller {
+        // No local pose controller, e.g. a remote one through the Zenoh bridge.
+        Some(cmdline) if cmdline.trim() == NO_CONTROLLER => (PathBuf::new(), vec![]),
         Some(cmdline) => {
             let words = shlex::split(cmdline)
                 .filter(|w| !w.is_empty())
@@ -170,13 +175,43 @@ fn specs(config: &Config, args: &UpArgs, log_dir: &Path) -> Result<Vec<ServiceSp
         }
         None => (bin.join("horton-controller"), vec![]),
     };
-    specs.push(ServiceSpec {
-        name: "controller",
-        program,
-        args: cargs,
-        policy: p.controller.clone(),
-    });
+    if !program.as_os_str().is_empty() {
+        specs.push(ServiceSpec {
+            name: "controller",
+            program,
+            args: cargs,
+            policy: p.controller.clone(),
+        });
+    }
+    specs.extend(bridges(config));
     Ok(specs)
+}
+
+/// `--controller none`: start no pose controller.
+pub const NO_CONTROLLER: &str = "none";
+
+/// The optional services `[services.zenoh]` and `[services.foxglove]` enable.
+fn bridges(config: &Config) -> Vec<ServiceSpec> {
+    let bin = bin_dir();
+    let p = &config.services;
+    let mut specs = Vec::new();
+    if p.zenoh.enabled {
+        specs.push(ServiceSpec {
+            name: "zenoh",
+            program: bin.join("horton-zenoh"),
+            args: vec![],
+            policy: p.zenoh.policy(),
+        });
+    }
+    if p.foxglove.enabled {
+        specs.push(ServiceSpec {
+            name: "foxglove",
+            program: bin.join("horton-foxglove"),
+            args: vec![],
+            policy: p.foxglove.policy(),
+        });
+    }
+    specs
 }
 
 pub fn run(args: UpArgs) -> u8 {
@@ -185,7 +220,22 @@ pub fn run(args: UpArgs) -> u8 {
         Ok(c) => c,
         Err(code) => return code,
     };
+    if args.lockstep
+        && let Err(why) = lockstep::check(&config, &config_path, args.port.as_deref())
+    {
+        eprintln!("horton: {why}");
+        return BAD_CONFIG;
+    }
     let namespace = horton_config::resolve_namespace(&config);
+    // The run state is private to the user (horton_bus::run_state): refuse
+    // before anything starts if it cannot be.
+    let run_dir = match horton_bus::run_state::create_run_dir(&namespace) {
+        Ok(d) => d,
+        Err(e) => {
+            eprintln!("horton: {e}");
+            return SERVICE_FAILED;
+        }
+    };
     if let Ok(running) = state_file::read(&namespace) {
         eprintln!(
             "horton: a horton up (pid {}) is already running in namespace {namespace}; stop it first or use another [bus] namespace",
@@ -206,6 +256,27 @@ pub fn run(args: UpArgs) -> u8 {
         return SERVICE_FAILED;
     }
     let _ = std::fs::copy(&config_path, log_dir.join("config.toml"));
+    // Lockstep: the clock file first, before anything here reads the time.
+    let lockstep = if args.lockstep {
+        match lockstep::create(
+            &log_dir,
+            args.duration_s,
+            reports_ready(args.controller.as_deref()),
+        ) {
+            Ok(l) => Some(l),
+            Err(e) => {
+                eprintln!("horton: {e}");
+                return SERVICE_FAILED;
+            }
+        }
+    } else {
+        None
+    };
+    let iceoryx_config = run_dir.join("iceoryx2.toml");
+    if let Err(e) = horton_bus::write_iceoryx_config(&iceoryx_config) {
+        eprintln!("horton: {e}");
+        return SERVICE_FAILED;
+    }
 
     // Create every service first, with the stack's settings, and hold them.
     let bus = match Bus::join("horton-launcher", &namespace) {
@@ -265,18 +336,33 @@ pub fn run(args: UpArgs) -> u8 {
         namespace: namespace.clone(),
         config_path: config_path.clone(),
         log_dir: log_dir.clone(),
-        run_start_ns: horton_bus::monotonic_ns(),
+        run_start_ns: match &lockstep {
+            Some(_) => horton_bus::lockstep::EPOCH_NS,
+            None => horton_bus::monotonic_ns(),
+        },
+        lockstep_clock: lockstep.as_ref().map(|l| l.path.clone()),
+        iceoryx_config,
     };
     let mut children = Children::new(env, specs.len());
     let mut stack = Stack::new(specs, config.supervisor.start_armed);
     println!(
-        "horton: namespace {namespace}, config {}, logs in {}{}",
+        "horton: namespace {namespace}, config {}, logs in {}, run state in {}{}",
         config_path.display(),
         log_dir.display(),
+        run_dir.display(),
         args.duration_s
-            .map(|d| format!(", for {d} s"))
+            .map(|d| format!(
+                ", for {d} {}s",
+                if lockstep.is_some() { "simulated " } else { "" }
+            ))
             .unwrap_or_default()
     );
+    if let Some(l) = &lockstep {
+        println!(
+            "horton: lockstep: the simulator moves the clock ({}); the run starts when the stack is ready",
+            l.path.display()
+        );
+    }
     let start = Instant::now();
     let clock = || start.elapsed();
     stack.start_all(clock(), &mut children);
@@ -290,7 +376,12 @@ pub fn run(args: UpArgs) -> u8 {
             None
         }
     };
-    let end = args.duration_s.map(|d| start + Duration::from_secs_f64(d));
+    // In lockstep --duration is simulated time: the clock says when it is over.
+    let end = args
+        .duration_s
+        .filter(|_| lockstep.is_none())
+        .map(|d| start + Duration::from_secs_f64(d));
+    let mut lockstep_watch = lockstep.as_ref().map(|_| lockstep::Watch::default());
     let mut status = Status::default();
     let mut next_line = start + Duration::from_secs(1);
     let mut next_state_write = start;
@@ -353,7 +444,24 @@ pub fn run(args: UpArgs) -> u8 {
             write_state(&stack, &namespace, &log_dir, clock());
             next_state_write = now + Duration::from_millis(250);
         }
-        if now >= next_line {
+        if let Some(watch) = lockstep_watch.as_mut() {
+            let sim = watch.observe();
+            if let Some(elapsed_s) = sim.status_due {
+                println!(
+                    "{} | {}",
+                    status.line(
+                        elapsed_s,
+                        Duration::from_secs(1),
+                        &stack.running().join(",")
+                    ),
+                    arm_word(&arm)
+                );
+            }
+            if sim.ended && !stack.stopping() {
+                println!("horton: --duration reached (simulated)");
+                stack.stop_all(clock(), OK, &mut children);
+            }
+        } else if now >= next_line {
             let swapping = if stack.swap_under_way() {
                 " | swapping the controller"
             } else {
@@ -379,6 +487,9 @@ pub fn run(args: UpArgs) -> u8 {
     let _ = sensor_sub.drain(|s: SensorSample| status.on_sensor(&s));
     let _ = safe_sub.drain(|c: SafeCommand| status.on_safe_cmd(&c));
     print_summary(&status, &stack, start.elapsed());
+    if let Some(watch) = &lockstep_watch {
+        println!("{}", watch.summary(start.elapsed()));
+    }
     drop(topics);
     exit_code
 }
@@ -413,10 +524,7 @@ fn write_state(stack: &Stack, namespace: &str, log_dir: &Path, now: Duration) {
             .collect(),
     };
     if let Err(e) = state_file::write(&state) {
-        eprintln!(
-            "horton: cannot write {}: {e}",
-            state_file::path(namespace).display()
-        );
+        eprintln!("horton: cannot write the state file of namespace {namespace}: {e}");
     }
 }
 
@@ -465,6 +573,16 @@ fn print_summary(status: &Status, stack: &Stack, elapsed: Duration) {
             s.last_exit.as_deref().unwrap_or("-")
         );
     }
+}
+
+/// Whether the pose controller reports ready on the lockstep clock: the
+/// stock one, and `horton calibrate`'s excitation (`horton calibrate-excite`,
+/// services/horton/src/calibrate/excite.rs). Another `--controller` is not
+/// asked to (docs/ARCHITECTURE.md section 11).
+fn reports_ready(controller: Option<&str>) -> bool {
+    controller.is_none_or(|c| {
+        shlex::split(c).is_some_and(|words| words.get(1).is_some_and(|w| w == "calibrate-excite"))
+    })
 }
 
 #[cfg(test)]

@@ -1,5 +1,5 @@
 //! The running launcher's view of its services, as a small JSON file at
-//! `/tmp/horton-run/<namespace>/services.json`, rewritten atomically every
+//! `<run dir>/services.json` (`horton_bus::run_state::run_dir`), rewritten atomically every
 //! second and on every change. `horton ps` reads it; `horton kill` takes pids
 //! from it. One launcher per namespace, so the path is per namespace.
 
@@ -28,32 +28,34 @@ pub struct LauncherState {
     pub services: Vec<ServiceRow>,
 }
 
-pub fn dir(namespace: &str) -> PathBuf {
-    PathBuf::from("/tmp/horton-run").join(namespace)
+/// The namespace's run-state directory (`horton_bus::run_state`).
+pub fn dir(namespace: &str) -> std::io::Result<PathBuf> {
+    horton_bus::run_state::run_dir(namespace)
 }
 
-pub fn path(namespace: &str) -> PathBuf {
-    dir(namespace).join("services.json")
+pub fn path(namespace: &str) -> std::io::Result<PathBuf> {
+    Ok(dir(namespace)?.join("services.json"))
 }
 
 pub fn write(state: &LauncherState) -> std::io::Result<()> {
-    let dir = dir(&state.namespace);
-    std::fs::create_dir_all(&dir)?;
+    let dir = horton_bus::run_state::create_run_dir(&state.namespace)?;
     let tmp = dir.join(format!("services.json.{}", std::process::id()));
     std::fs::write(
         &tmp,
         serde_json::to_vec_pretty(state).expect("state serialises"),
     )?;
-    std::fs::rename(tmp, path(&state.namespace))
+    std::fs::rename(tmp, dir.join("services.json"))
 }
 
 pub fn remove(namespace: &str) {
-    let _ = std::fs::remove_dir_all(dir(namespace));
+    if let Ok(dir) = dir(namespace) {
+        let _ = std::fs::remove_dir_all(dir);
+    }
 }
 
 /// The state of the launcher running `namespace`, if one is running.
 pub fn read(namespace: &str) -> Result<LauncherState, String> {
-    let p = path(namespace);
+    let p = path(namespace).map_err(|e| e.to_string())?;
     let text = std::fs::read_to_string(&p).map_err(|_| {
         format!(
             "no horton up is running in namespace {namespace} (no {})",

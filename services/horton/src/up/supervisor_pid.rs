@@ -10,8 +10,7 @@ pub fn on_spawn(service: &str, namespace: &str, pid: u32) {
     }
     if let Err(e) = horton_bus::run_state::write_supervisor_pid(namespace, pid) {
         eprintln!(
-            "horton: cannot record the supervisor's pid in {}: {e}; the driver will send only zeros",
-            horton_bus::run_state::supervisor_pid_path(namespace).display()
+            "horton: cannot record the supervisor's pid: {e}; the driver will send only zeros"
         );
     }
 }

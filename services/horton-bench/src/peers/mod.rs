@@ -1,0 +1,301 @@
+//! The stack's loop with nothing but the transport: driver -> controller ->
+//! supervisor -> driver, three processes, three hops carrying samples of
+//! the sizes of SensorSample (96 B), PoseCommand (64 B) and SafeCommand
+//! (152 B), each process sleeping until its input arrives. The driver
+//! publishes a sample every period and times the round trip to the answer.
+//!
+//! Transports: iceoryx2 through horton-bus (publish-subscribe + event, the
+//! stack's own code), Unix domain stream sockets (blocking reads), Zenoh in
+//! peer mode over TCP on loopback, and Zenoh with its shared-memory buffers.
+
+mod iox;
+mod uds;
+#[cfg(feature = "zenoh")]
+mod zenoh_link;
+
+use crate::stats::Percentiles;
+use anyhow::{Context, bail};
+use horton_bus::monotonic_ns;
+use horton_msgs::{PoseCommand, SafeCommand, SensorSample};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// The driver waits this long for an answer before counting it lost.
+const ANSWER_TIMEOUT: Duration = Duration::from_millis(200);
+/// Marks the last sample: each hop passes it on and exits.
+const STOP_SEQ: u64 = u64::MAX;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Transport {
+    Iceoryx2,
+    Uds,
+    ZenohTcp,
+    ZenohShm,
+}
+
+impl Transport {
+    pub const ALL: [Transport; 4] = [
+        Transport::Iceoryx2,
+        Transport::Uds,
+        Transport::ZenohTcp,
+        Transport::ZenohShm,
+    ];
+    pub fn name(self) -> &'static str {
+        match self {
+            Transport::Iceoryx2 => "iceoryx2",
+            Transport::Uds => "uds",
+            Transport::ZenohTcp => "zenoh-tcp",
+            Transport::ZenohShm => "zenoh-shm",
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Role {
+    Driver,
+    Controller,
+    Supervisor,
+}
+
+/// What one peer process needs to know.
+#[derive(Debug, Clone, clap::Args)]
+pub struct PeerArgs {
+    #[arg(long, value_enum)]
+    pub transport: Transport,
+    #[arg(long, value_enum)]
+    pub role: Role,
+    /// A directory private to this chain (sockets, the result).
+    #[arg(long)]
+    pub dir: PathBuf,
+    /// A tag unique to this chain (iceoryx2 namespace, Zenoh keys and ports).
+    #[arg(long)]
+    pub tag: u32,
+    #[arg(long, default_value_t = 10_000)]
+    pub period_us: u64,
+    #[arg(long, default_value_t = 10.0)]
+    pub seconds: f64,
+    /// Round trips in the first this-many seconds are not counted (connections settle).
+    #[arg(long, default_value_t = 1.0)]
+    pub warmup_s: f64,
+}
+
+/// The driver's record of one chain run.
+#[derive(Debug, Serialize, Deserialize)]
+pub struct ChainRecord {
+    pub round_trip_ns: Vec<u64>,
+    pub lost: u64,
+}
+
+#[derive(Debug, Serialize)]
+pub struct PeerResult {
+    pub transport: Transport,
+    pub round_trip: Option<Percentiles>,
+    pub lost: u64,
+    /// p50 and p99 over iceoryx2's, in this run.
+    pub p50_ratio: Option<f64>,
+    pub p99_ratio: Option<f64>,
+    /// Why it did not run, if it did not.
+    pub error: Option<String>,
+}
+
+/// A process's two ends: what it receives (`In`) and what it sends (`Out`).
+pub trait Hop<In, Out> {
+    fn send(&mut self, value: &Out) -> anyhow::Result<()>;
+    /// The next input within `timeout`; `None` on timeout; Err when the upstream is gone.
+    fn recv(&mut self, timeout: Duration) -> anyhow::Result<Option<In>>;
+}
+
+/// A zeroed sample (every message type is plain integers and floats).
+pub fn zeroed<T: Copy>() -> T {
+    // SAFETY: the message types are #[repr(C)] u64/u32/f32 fields: all-zero is valid.
+    unsafe { std::mem::zeroed() }
+}
+
+/// A sample's bytes exactly as in memory (the contract's wire form).
+pub fn bytes_of<T: Copy>(value: &T) -> &[u8] {
+    // SAFETY: any initialised #[repr(C)] value may be read as bytes; the message types have no padding holes they leave uninitialised here (built from zeroed()).
+    unsafe { std::slice::from_raw_parts((value as *const T).cast::<u8>(), size_of::<T>()) }
+}
+
+/// A sample from exactly size_of::<T>() bytes.
+pub fn from_bytes<T: Copy>(bytes: &[u8]) -> anyhow::Result<T> {
+    if bytes.len() != size_of::<T>() {
+        bail!("a {}-byte sample, expected {}", bytes.len(), size_of::<T>());
+    }
+    // SAFETY: length checked; every bit pattern is a valid message (integers and floats).
+    Ok(unsafe { std::ptr::read_unaligned(bytes.as_ptr().cast::<T>()) })
+}
+
+pub(crate) fn run_driver(
+    args: &PeerArgs,
+    hop: &mut impl Hop<SafeCommand, SensorSample>,
+) -> anyhow::Result<()> {
+    let period = Duration::from_micros(args.period_us);
+    let start = Instant::now();
+    let warm_end = start + Duration::from_secs_f64(args.warmup_s);
+    let end = warm_end + Duration::from_secs_f64(args.seconds);
+    let mut record = ChainRecord {
+        round_trip_ns: Vec::new(),
+        lost: 0,
+    };
+    let mut next = start;
+    let mut seq = 0u64;
+    while next < end {
+        next += period;
+        if let Some(nap) = next.checked_duration_since(Instant::now()) {
+            std::thread::sleep(nap);
+        }
+        let mut sensor: SensorSample = zeroed();
+        sensor.seq = seq;
+        sensor.stamp_ns = monotonic_ns();
+        let sent_at = Instant::now();
+        hop.send(&sensor)?;
+        let counted = sent_at >= warm_end;
+        let deadline = sent_at + ANSWER_TIMEOUT;
+        loop {
+            let left = deadline.saturating_duration_since(Instant::now());
+            match hop.recv(left)? {
+                Some(answer) if answer.sensor_seq == seq => {
+                    if counted {
+                        record
+                            .round_trip_ns
+                            .push(monotonic_ns().saturating_sub(sensor.stamp_ns));
+                    }
+                    break;
+                }
+                Some(_) => continue,
+                None => {
+                    if counted {
+                        record.lost += 1;
+                    }
+                    break;
+                }
+            }
+        }
+        seq += 1;
+    }
+    let mut stop: SensorSample = zeroed();
+    stop.seq = STOP_SEQ;
+    let _ = hop.send(&stop);
+    std::fs::write(args.dir.join("record.json"), serde_json::to_vec(&record)?)?;
+    Ok(())
+}
+
+/// A middle or last hop: answer each input at once, pass the stop on.
+pub(crate) fn relay<In, Out>(
+    hop: &mut impl Hop<In, Out>,
+    answer: impl Fn(&In) -> (Out, bool),
+) -> anyhow::Result<()> {
+    loop {
+        match hop.recv(Duration::from_secs(5)) {
+            Ok(Some(input)) => {
+                let (out, last) = answer(&input);
+                let sent = hop.send(&out);
+                if last {
+                    return Ok(());
+                }
+                sent?;
+            }
+            // Five quiet seconds or the upstream gone: the chain is over.
+            Ok(None) | Err(_) => return Ok(()),
+        }
+    }
+}
+
+pub(crate) fn controller_answer(s: &SensorSample) -> (PoseCommand, bool) {
+    let mut p: PoseCommand = zeroed();
+    p.stamp_ns = monotonic_ns();
+    p.seq = s.seq;
+    p.sensor_seq = s.seq;
+    (p, s.seq == STOP_SEQ)
+}
+
+pub(crate) fn supervisor_answer(p: &PoseCommand) -> (SafeCommand, bool) {
+    let mut c: SafeCommand = zeroed();
+    c.stamp_ns = monotonic_ns();
+    c.seq = p.seq;
+    c.sensor_seq = p.sensor_seq;
+    c.duty = p.duty;
+    (c, p.sensor_seq == STOP_SEQ)
+}
+
+/// One peer process (`horton-bench peer ...`).
+pub fn run_peer(args: &PeerArgs) -> anyhow::Result<()> {
+    match args.transport {
+        Transport::Iceoryx2 => iox::run(args),
+        Transport::Uds => uds::run(args),
+        #[cfg(feature = "zenoh")]
+        Transport::ZenohTcp => zenoh_link::run(args, false),
+        #[cfg(feature = "zenoh")]
+        Transport::ZenohShm => zenoh_link::run(args, true),
+        #[cfg(not(feature = "zenoh"))]
+        Transport::ZenohTcp | Transport::ZenohShm => {
+            bail!("horton-bench was built without its \"zenoh\" feature")
+        }
+    }
+}
+
+/// Runs one chain over `transport` as three processes of this executable
+/// for `seconds` (after the warm-up) at `period_us`.
+pub fn run_chain(
+    exe: &Path,
+    transport: Transport,
+    dir: &Path,
+    tag: u32,
+    period_us: u64,
+    seconds: f64,
+) -> anyhow::Result<ChainRecord> {
+    std::fs::create_dir_all(dir)?;
+    let spawn = |role: &str| {
+        Command::new(exe)
+            .arg("peer")
+            .args(["--transport", transport.name()])
+            .args(["--role", role])
+            .arg("--dir")
+            .arg(dir)
+            .args(["--tag", &tag.to_string()])
+            .args(["--period-us", &period_us.to_string()])
+            .args(["--seconds", &seconds.to_string()])
+            .env("IOX2_LOG_LEVEL", "Error")
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(std::fs::File::create(dir.join(format!("{role}.stderr"))).unwrap())
+            .spawn()
+            .with_context(|| format!("cannot start the {role} peer"))
+    };
+    let mut others = vec![spawn("supervisor")?, spawn("controller")?];
+    let mut driver = spawn("driver")?;
+    let deadline = Instant::now() + Duration::from_secs_f64(seconds + 60.0);
+    let status = loop {
+        if let Some(status) = driver.try_wait()? {
+            break status;
+        }
+        if Instant::now() > deadline {
+            let _ = driver.kill();
+            let _ = driver.wait();
+            break driver.wait()?;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    for child in &mut others {
+        let end = Instant::now() + Duration::from_secs(8);
+        while child.try_wait()?.is_none() && Instant::now() < end {
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let _ = child.kill();
+        let _ = child.wait();
+    }
+    if !status.success() {
+        let err = std::fs::read_to_string(dir.join("driver.stderr")).unwrap_or_default();
+        bail!(
+            "the {} driver peer failed ({status}): {}",
+            transport.name(),
+            err.trim()
+        );
+    }
+    let text = std::fs::read(dir.join("record.json"))?;
+    Ok(serde_json::from_slice(&text)?)
+}

@@ -1,0 +1,182 @@
+//! bench.json (everything measured) and bench.md (the tables), under
+//! `runs/<run>/bench/`.
+
+use crate::machine::Machine;
+use crate::peers::PeerResult;
+use crate::stack::StackResult;
+use serde::Serialize;
+use std::fmt::Write;
+
+#[derive(Serialize)]
+pub struct Settings {
+    pub seconds: f64,
+    pub rates_hz: Vec<u32>,
+    pub rt_modes: Vec<bool>,
+    pub peer_seconds: f64,
+    pub peer_period_us: u64,
+    pub base_config: String,
+}
+
+#[derive(Serialize)]
+pub struct Report {
+    pub run: String,
+    pub started_utc: String,
+    pub machine: Machine,
+    pub settings: Settings,
+    pub stack: Vec<StackResult>,
+    pub peers: Vec<PeerResult>,
+    /// Runs that failed, with why: nothing is filled in for them.
+    pub failures: Vec<String>,
+}
+
+fn f1(v: f64) -> String {
+    format!("{v:.1}")
+}
+
+fn opt<T>(v: Option<T>, f: impl Fn(T) -> String) -> String {
+    v.map(f).unwrap_or_else(|| "n/a".into())
+}
+
+pub fn markdown(r: &Report) -> String {
+    let m = &r.machine;
+    let mut s = String::new();
+    let _ = writeln!(s, "# horton-bench {}\n", r.run);
+    let _ = writeln!(
+        s,
+        "Machine: {} cores ({}), Linux {}, {}; load average (1/5/15 min) {:.2} {:.2} {:.2} at the start, {:.2} {:.2} {:.2} at the end. Started {} UTC.\n",
+        m.cores,
+        m.cpu_model,
+        m.kernel,
+        if m.user_is_root { "root" } else { "not root" },
+        m.load_start[0],
+        m.load_start[1],
+        m.load_start[2],
+        m.load_end[0],
+        m.load_end[1],
+        m.load_end[2],
+        r.started_utc
+    );
+    let _ = writeln!(
+        s,
+        "Release build, horton-sim with the base config's plant, sensors and link; {} s per stack run; latencies in microseconds. \
+         Inside: the driver's DriverStats (sensor frame decoded to command frame written), the median of the 1-s windows' p50/p99/p99.9 \
+         with the worst window's in brackets, and the largest. Outside: sensor.stamp_ns to the answering safe_cmd.stamp_ns, seen by the \
+         benchmark's own subscriber. Latency and the clean missed count leave out 1 s after each supervisor SIGKILL; zero/control again \
+         are from the ground truth (sim_truth.csv).\n",
+        r.settings.seconds
+    );
+    let _ = writeln!(
+        s,
+        "| run | baud | sched | inside p50 | inside p99 | inside p99.9 | inside max | outside p50 | outside p99 | outside p99.9 | outside max | missed (clean / all) of cycles | CPU stack (no sim) % | kills | to zero ms (median, max) | to control ms (median, max) |"
+    );
+    let _ = writeln!(
+        s,
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+    );
+    for x in &r.stack {
+        let (i50, i99, i999, imax) = match &x.inside {
+            Some(i) => (
+                format!("{} [{}]", f1(i.p50_us_median), f1(i.p50_us_worst)),
+                format!("{} [{}]", f1(i.p99_us_median), f1(i.p99_us_worst)),
+                format!("{} [{}]", f1(i.p999_us_median), f1(i.p999_us_worst)),
+                f1(i.max_us),
+            ),
+            None => ("n/a".into(), "n/a".into(), "n/a".into(), "n/a".into()),
+        };
+        let o = x.outside;
+        let sched: Vec<String> = x
+            .sched_policy
+            .iter()
+            .map(|(k, p)| format!("{k}:{}", if *p == 1 { "FIFO" } else { "other" }))
+            .collect();
+        let _ = writeln!(
+            s,
+            "| {} Hz{} | {} | {} | {i50} | {i99} | {i999} | {imax} | {} | {} | {} | {} | {} / {} of {} | {} ({}) | {} | {} | {} |",
+            x.rate_hz,
+            if x.rt { " RT" } else { "" },
+            x.baud,
+            sched.join(" "),
+            opt(o, |o| f1(o.p50_us)),
+            opt(o, |o| f1(o.p99_us)),
+            opt(o, |o| f1(o.p999_us)),
+            opt(o, |o| f1(o.max_us)),
+            x.missed_periods_clean,
+            x.missed_periods,
+            x.cycles,
+            f1(x.cpu_total_percent),
+            f1(x.cpu_without_sim_percent),
+            x.kills.iter().filter(|k| k.driven_before).count(),
+            opt(x.zero_ms.as_ref(), |z| format!(
+                "{}, {}",
+                f1(z.median),
+                f1(z.max)
+            )),
+            opt(x.control_again_ms.as_ref(), |z| format!(
+                "{}, {}",
+                f1(z.median),
+                f1(z.max)
+            )),
+        );
+    }
+    let mut names: Vec<&String> = r.stack.iter().flat_map(|x| x.cpu_percent.keys()).collect();
+    names.sort();
+    names.dedup();
+    if !names.is_empty() {
+        let _ = writeln!(
+            s,
+            "\nCPU, percent of one core (utime + stime from /proc/<pid>/stat over the run):\n"
+        );
+        let header: Vec<&str> = names.iter().map(|n| n.as_str()).collect();
+        let _ = writeln!(s, "| run | {} | total |", header.join(" | "));
+        let _ = writeln!(s, "|---|{}---|", "---|".repeat(names.len()));
+        for x in &r.stack {
+            let cells: Vec<String> = names
+                .iter()
+                .map(|n| opt(x.cpu_percent.get(*n).copied(), |v| format!("{v:.2}")))
+                .collect();
+            let _ = writeln!(
+                s,
+                "| {} | {} | {:.2} |",
+                x.label,
+                cells.join(" | "),
+                x.cpu_total_percent
+            );
+        }
+    }
+    if !r.peers.is_empty() {
+        let _ = writeln!(
+            s,
+            "\nThe same chain with nothing but the transport (driver -> controller -> supervisor -> driver, three processes, \
+             96/64/152-byte samples, event-driven waits), one round trip every {} us for {} s after 1 s of warm-up; \
+             round trip in microseconds, ratios to iceoryx2 in this run:\n",
+            r.settings.peer_period_us, r.settings.peer_seconds
+        );
+        let _ = writeln!(
+            s,
+            "| transport | p50 | p99 | p99.9 | max | lost | p50 / iceoryx2 | p99 / iceoryx2 |"
+        );
+        let _ = writeln!(s, "|---|---|---|---|---|---|---|---|");
+        for p in &r.peers {
+            let rt = p.round_trip;
+            let _ = writeln!(
+                s,
+                "| {} | {} | {} | {} | {} | {} | {} | {} |",
+                p.transport.name(),
+                opt(rt, |x| f1(x.p50_us)),
+                opt(rt, |x| f1(x.p99_us)),
+                opt(rt, |x| f1(x.p999_us)),
+                opt(rt, |x| f1(x.max_us)),
+                p.lost,
+                opt(p.p50_ratio, |v| format!("{v:.2}")),
+                opt(p.p99_ratio, |v| format!("{v:.2}")),
+            );
+        }
+    }
+    if !r.failures.is_empty() {
+        let _ = writeln!(s, "\nFailed:\n");
+        for f in &r.failures {
+            let _ = writeln!(s, "- {f}");
+        }
+    }
+    s
+}

@@ -1,0 +1,130 @@
+//! The benchmark end to end, briefly: 4 s of the stack at 100 Hz (one
+//! supervisor kill) and 1 s per peer transport; bench.json must hold every
+//! figure, each finite and positive. Judges no timing: it only checks that
+//! every number was measured.
+
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn repo_root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+/// The stack's binaries in this profile, built if needed, beside the
+/// benchmark's. The same build as the system tests' (tests/src/lib.rs
+/// `bin_dir`, `--all-targets`): the features resolve as under `cargo test
+/// --workspace`, so nothing is rebuilt or overwritten between the two.
+fn bin_dir() -> PathBuf {
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let mut cmd = Command::new(cargo);
+    cmd.current_dir(repo_root())
+        .args(["build", "--workspace", "--all-targets", "--quiet"]);
+    if !cfg!(debug_assertions) {
+        cmd.arg("--release");
+    }
+    assert!(
+        cmd.status().unwrap().success(),
+        "building the binaries failed"
+    );
+    Path::new(env!("CARGO_BIN_EXE_horton-bench"))
+        .parent()
+        .unwrap()
+        .to_path_buf()
+}
+
+fn positive(v: &Value, what: &str) -> f64 {
+    let x = v
+        .as_f64()
+        .unwrap_or_else(|| panic!("{what}: not a number: {v}"));
+    assert!(
+        x.is_finite() && x > 0.0,
+        "{what} = {x}: must be finite and positive"
+    );
+    x
+}
+
+#[test]
+fn a_short_benchmark_measures_every_figure() {
+    let bins = bin_dir();
+    let run = std::env::temp_dir().join(format!("horton-bench-smoke-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&run);
+    let out = Command::new(env!("CARGO_BIN_EXE_horton-bench"))
+        .current_dir(repo_root())
+        .args([
+            "--seconds",
+            "4",
+            "--rates",
+            "100",
+            "--rt",
+            "off",
+            "--peer-seconds",
+            "1",
+        ])
+        .arg("--run-dir")
+        .arg(&run)
+        .arg("--bin-dir")
+        .arg(&bins)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "horton-bench failed:\n{}\n{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let json: Value =
+        serde_json::from_slice(&std::fs::read(run.join("bench/bench.json")).unwrap()).unwrap();
+    let md = std::fs::read_to_string(run.join("bench/bench.md")).unwrap();
+    assert!(
+        md.contains("| 100 Hz |") && md.contains("| zenoh-tcp |"),
+        "{md}"
+    );
+    positive(&json["machine"]["cores"], "cores");
+    positive(&json["machine"]["load_start"][0], "load at the start");
+    let stack = json["stack"].as_array().unwrap();
+    assert_eq!(stack.len(), 1, "one stack run");
+    let s = &stack[0];
+    for key in [
+        "p50_us_median",
+        "p99_us_median",
+        "p999_us_median",
+        "p50_us_worst",
+        "p99_us_worst",
+        "p999_us_worst",
+        "max_us",
+    ] {
+        positive(&s["inside"][key], &format!("inside.{key}"));
+    }
+    for key in ["p50_us", "p99_us", "p999_us", "max_us"] {
+        positive(&s["outside"][key], &format!("outside.{key}"));
+    }
+    positive(&s["cycles"], "cycles");
+    assert!(s["missed_periods"].as_u64().is_some(), "missed_periods");
+    positive(&s["cpu_total_percent"], "cpu total");
+    positive(&s["cpu_without_sim_percent"], "cpu without the simulator");
+    for name in [
+        "sim",
+        "driver",
+        "supervisor",
+        "controller",
+        "logger",
+        "trajectory",
+        "launcher",
+    ] {
+        positive(&s["cpu_percent"][name], &format!("cpu of {name}"));
+    }
+    positive(&s["zero_ms"]["median"], "time to zero duty");
+    positive(&s["control_again_ms"]["median"], "time to control again");
+    let peers = json["peers"].as_array().unwrap();
+    assert_eq!(peers.len(), 4, "four transports");
+    for p in peers {
+        let name = p["transport"].as_str().unwrap();
+        positive(&p["round_trip"]["p50_us"], &format!("{name} p50"));
+        positive(&p["round_trip"]["p99_us"], &format!("{name} p99"));
+        positive(&p["p50_ratio"], &format!("{name} p50 ratio"));
+        positive(&p["p99_ratio"], &format!("{name} p99 ratio"));
+    }
+    assert!(json["failures"].as_array().unwrap().is_empty());
+    let _ = std::fs::remove_dir_all(&run);
+}

@@ -1,0 +1,194 @@
+//! `cargo bench -p horton --bench lockstep [-- --runs 3 --seconds 130 --bin-dir DIR]`:
+//! the lockstep goal of issue 9 (the 130-s scenario in at most 2 s of wall
+//! time, docs/ARCHITECTURE.md section 11). Builds the stack in release
+//! (unless `--bin-dir` names binaries already built, e.g. target/debug,
+//! relative to the repository root),
+//! runs `horton up --lockstep --duration 130` on config/horton.toml in its
+//! own namespace a few times, and prints each run's wall time, the share the
+//! simulator spent waiting for the stack's answers, and the machine's load.
+//! It judges nothing: a number to watch, not a test.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, ExitCode, Stdio};
+
+const GOAL_WALL_S: f64 = 2.0;
+
+struct Options {
+    runs: usize,
+    seconds: f64,
+    bin_dir: Option<PathBuf>,
+}
+
+fn options() -> Result<Options, String> {
+    let mut o = Options {
+        runs: 3,
+        seconds: 130.0,
+        bin_dir: None,
+    };
+    let mut args = std::env::args().skip(1).filter(|a| a != "--bench");
+    while let Some(a) = args.next() {
+        let mut value = |name: &str| args.next().ok_or(format!("{name} needs a value"));
+        match a.as_str() {
+            "--runs" => {
+                o.runs = value("--runs")?
+                    .parse()
+                    .map_err(|e| format!("--runs: {e}"))?
+            }
+            "--seconds" => {
+                o.seconds = value("--seconds")?
+                    .parse()
+                    .map_err(|e| format!("--seconds: {e}"))?
+            }
+            "--bin-dir" => o.bin_dir = Some(PathBuf::from(value("--bin-dir")?)),
+            other => return Err(format!("unknown argument {other:?}")),
+        }
+    }
+    if o.runs == 0 || !(o.seconds.is_finite() && o.seconds > 0.0) {
+        return Err("--runs must be >= 1 and --seconds > 0".into());
+    }
+    Ok(o)
+}
+
+fn load_average() -> String {
+    std::fs::read_to_string("/proc/loadavg")
+        .map(|l| l.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
+        .unwrap_or_else(|_| "?".into())
+}
+
+/// The launcher's `simulated X s in Y s wall` figure Y.
+fn wall_s(stdout: &str) -> Option<f64> {
+    let line = stdout
+        .lines()
+        .find(|l| l.starts_with("horton: lockstep: simulated "))?;
+    line.split_whitespace().nth(6)?.parse().ok()
+}
+
+/// horton-sim's `... s waiting for answers, N answers late` figures.
+fn sim_waits(log_dir: &Path) -> Option<(f64, u64)> {
+    let log = std::fs::read_to_string(log_dir.join("sim.log")).ok()?;
+    let line = log.lines().find(|l| l.contains(" s waiting for answers"))?;
+    let words: Vec<&str> = line.split_whitespace().collect();
+    let at = words.iter().position(|w| *w == "waiting")?;
+    let waited = words.get(at - 2)?.parse().ok()?;
+    let late_at = words.iter().position(|w| *w == "late,")?;
+    let late = words.get(late_at - 2)?.parse().ok()?;
+    Some((waited, late))
+}
+
+fn main() -> ExitCode {
+    let o = match options() {
+        Ok(o) => o,
+        Err(e) => {
+            eprintln!("lockstep bench: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let bin_dir = match &o.bin_dir {
+        // Relative to the repository root (cargo runs benches in the package's directory).
+        Some(d) => root.join(d),
+        None => {
+            let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
+            eprintln!("lockstep bench: cargo build --release --workspace --bins");
+            let built = Command::new(cargo)
+                .args(["build", "--release", "--workspace", "--bins", "--quiet"])
+                .current_dir(&root)
+                .status();
+            if !built.is_ok_and(|s| s.success()) {
+                eprintln!("lockstep bench: building the stack in release failed");
+                return ExitCode::FAILURE;
+            }
+            root.join("target/release")
+        }
+    };
+    let ns = format!("bench_lockstep_{}", std::process::id());
+    let dir = std::env::temp_dir().join(&ns);
+    let _ = std::fs::remove_dir_all(&dir);
+    if let Err(e) = std::fs::create_dir_all(&dir) {
+        eprintln!("lockstep bench: cannot create {}: {e}", dir.display());
+        return ExitCode::FAILURE;
+    }
+    let base = match std::fs::read_to_string(root.join("config/horton.toml")) {
+        Ok(t) => t,
+        Err(e) => {
+            eprintln!("lockstep bench: config/horton.toml: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    let config = dir.join("horton.toml");
+    let text = base.replacen(
+        "namespace = \"horton\"",
+        &format!("namespace = \"{ns}\""),
+        1,
+    );
+    if let Err(e) = std::fs::write(&config, text) {
+        eprintln!("lockstep bench: cannot write {}: {e}", config.display());
+        return ExitCode::FAILURE;
+    }
+    println!(
+        "lockstep bench: {} s simulated per run, binaries in {}, load before {}",
+        o.seconds,
+        bin_dir.display(),
+        load_average()
+    );
+    let mut walls = Vec::new();
+    for run in 0..o.runs {
+        let log_dir = dir.join(format!("run{run}"));
+        let out = Command::new(bin_dir.join("horton"))
+            .arg("up")
+            .arg("--lockstep")
+            .arg("--duration")
+            .arg(o.seconds.to_string())
+            .arg("--config")
+            .arg(&config)
+            .arg("--log-dir")
+            .arg(&log_dir)
+            .env("IOX2_LOG_LEVEL", "Error")
+            .env_remove("CARGO_PKG_NAME")
+            .stdin(Stdio::null())
+            .output();
+        let out = match out {
+            Ok(o) => o,
+            Err(e) => {
+                eprintln!("lockstep bench: cannot run horton up: {e}");
+                return ExitCode::FAILURE;
+            }
+        };
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        let Some(wall) = wall_s(&stdout).filter(|_| out.status.success()) else {
+            eprintln!(
+                "lockstep bench: run {run} failed ({}):\n{stdout}\n{}",
+                out.status,
+                String::from_utf8_lossy(&out.stderr)
+            );
+            return ExitCode::FAILURE;
+        };
+        let (waited, late) = sim_waits(&log_dir).unwrap_or((f64::NAN, 0));
+        println!(
+            "lockstep bench: run {run}: {} s simulated in {wall:.2} s wall ({:.0} x real time), \
+             {waited:.2} s of it the simulator waiting for the stack's answers, {late} answers late; load {}",
+            o.seconds,
+            o.seconds / wall,
+            load_average()
+        );
+        walls.push(wall);
+    }
+    walls.sort_by(f64::total_cmp);
+    let median = walls[walls.len() / 2];
+    println!(
+        "lockstep bench: median {median:.2} s wall for {} s simulated (best {:.2} s); goal <= {GOAL_WALL_S} s for 130 s: {}",
+        o.seconds,
+        walls[0],
+        if o.seconds == 130.0 {
+            if median <= GOAL_WALL_S {
+                "met"
+            } else {
+                "not met"
+            }
+        } else {
+            "not a 130-s run"
+        }
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+    ExitCode::SUCCESS
+}

@@ -1,0 +1,123 @@
+//! `horton up --lockstep` (docs/ARCHITECTURE.md section 11): the launcher's
+//! side of the lockstep clock. It creates the clock file in the log
+//! directory (every child gets its path in `$HORTON_LOCKSTEP_CLOCK`), sets
+//! where the simulator stops the time (`--duration`, simulated seconds) and
+//! which processes must be ready before the run starts, and watches the
+//! clock for the status line and the end. Its own restarts and stop grace
+//! stay on the wall clock, so they work while the simulated time stands still.
+
+use horton_bus::lockstep::{self, Clock, EPOCH_NS, NO_LIMIT, Slot};
+use horton_config::Config;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+/// Lockstep needs horton-sim: it is the process that moves the clock.
+pub fn check(config: &Config, config_path: &Path, port: Option<&str>) -> Result<(), String> {
+    if let Some(port) = port {
+        return Err(format!(
+            "--lockstep runs only against the simulator (robot.port = \"sim\"); --port {port} names a real robot"
+        ));
+    }
+    if config.robot.port != "sim" {
+        return Err(format!(
+            "--lockstep runs only against the simulator: {} has robot.port = \"{}\", not \"sim\"",
+            config_path.display(),
+            config.robot.port
+        ));
+    }
+    Ok(())
+}
+
+/// The run's clock, installed as the launcher's own.
+pub struct Lockstep {
+    pub path: PathBuf,
+}
+
+/// Creates `<log_dir>/lockstep.clock` and makes it this process's clock.
+pub fn create(
+    log_dir: &Path,
+    duration_s: Option<f64>,
+    controller_reports: bool,
+) -> Result<Lockstep, String> {
+    let path = log_dir.join(lockstep::FILE_NAME);
+    let until = duration_s.map_or(NO_LIMIT, |d| EPOCH_NS + (d * 1e9).round() as u64);
+    // A controller given with --controller is not ours (but for calibrate's
+    // excitation): it is not asked to report, and the simulator's answer
+    // wait covers it.
+    let mut expected = Slot::Trajectory.bit() | Slot::Supervisor.bit();
+    if controller_reports {
+        expected |= Slot::Controller.bit();
+    }
+    let clock = Clock::create(&path, until, expected)
+        .map_err(|e| format!("cannot create the lockstep clock {}: {e}", path.display()))?;
+    lockstep::install(clock)?;
+    Ok(Lockstep { path })
+}
+
+/// What the launcher's tick learns from the clock.
+pub struct Seen {
+    /// A status line is due: the simulated seconds to print.
+    pub status_due: Option<f64>,
+    /// The simulated time reached the end of `--duration`.
+    pub ended: bool,
+}
+
+/// Follows the simulated time from the launcher's tick.
+#[derive(Default)]
+pub struct Watch {
+    next_line_ns: Option<u64>,
+    started_after: Option<Duration>,
+    ended_after: Option<Duration>,
+    wall_start: Option<std::time::Instant>,
+    simulated_ns: u64,
+}
+
+impl Watch {
+    pub fn observe(&mut self) -> Seen {
+        let clock = lockstep::global().expect("the lockstep clock is installed");
+        let wall_start = *self.wall_start.get_or_insert_with(std::time::Instant::now);
+        let mut seen = Seen {
+            status_due: None,
+            ended: false,
+        };
+        if !clock.started() {
+            return seen;
+        }
+        self.started_after
+            .get_or_insert_with(|| wall_start.elapsed());
+        let now = clock.now_ns();
+        self.simulated_ns = now - EPOCH_NS;
+        let next = *self.next_line_ns.get_or_insert(EPOCH_NS + 1_000_000_000);
+        if now >= next {
+            seen.status_due = Some(self.simulated_ns as f64 * 1e-9);
+            // One line per simulated second at most, none for skipped ones.
+            self.next_line_ns = Some(now - (now - EPOCH_NS) % 1_000_000_000 + 1_000_000_000);
+        }
+        if now >= clock.until_ns() {
+            seen.ended = true;
+            self.ended_after.get_or_insert_with(|| wall_start.elapsed());
+        }
+        seen
+    }
+
+    /// The benchmark's line: simulated seconds against wall seconds.
+    pub fn summary(&self, total: Duration) -> String {
+        let sim_s = self.simulated_ns as f64 * 1e-9;
+        match (self.started_after, self.ended_after) {
+            (Some(start), Some(end)) => format!(
+                "horton: lockstep: simulated {sim_s:.1} s in {:.2} s wall (start-up {:.2} s, run {:.2} s, shutdown {:.2} s)",
+                (end - start).as_secs_f64(),
+                start.as_secs_f64(),
+                (end - start).as_secs_f64(),
+                (total.saturating_sub(end)).as_secs_f64()
+            ),
+            (Some(start), None) => format!(
+                "horton: lockstep: simulated {sim_s:.1} s in {:.2} s wall (start-up {:.2} s; stopped before the end)",
+                (total.saturating_sub(start)).as_secs_f64(),
+                start.as_secs_f64()
+            ),
+            _ => "horton: lockstep: the run never started (the simulator did not start the clock)"
+                .to_string(),
+        }
+    }
+}

@@ -1,0 +1,193 @@
+//! `horton up --lockstep` (docs/ARCHITECTURE.md section 11): the real
+//! processes on the simulator's virtual clock. Two runs of the same scenario
+//! with the same seed write the same ground truth byte for byte; it stays at
+//! or below T_max; the run takes less wall time than it simulates; and a
+//! config without the simulator is refused before anything starts.
+
+use horton_system_tests::*;
+use std::time::{Duration, Instant};
+
+/// Simulated seconds per run: past the trajectory's first moves, with the
+/// supervisor limiting S1- (the default scenario) for several seconds.
+const SIMULATED_S: f64 = 20.0;
+
+struct Run {
+    truth: Vec<u8>,
+    rows: Vec<TruthRow>,
+    /// The launcher's own figure for the run phase (clock start to end).
+    run_wall_s: f64,
+    /// The whole `horton up`, start-up and shutdown included.
+    total_wall: Duration,
+    stdout: String,
+}
+
+fn lockstep_run(tag: &str) -> Run {
+    let ns = namespace(&format!("lockstep_{tag}"));
+    let dir = run_dir(&format!("lockstep_{tag}"));
+    let config = write_config(&dir, &ns, |t| t);
+    let t0 = Instant::now();
+    let up = Up::start(
+        &ns,
+        &dir,
+        &config,
+        &["--lockstep", "--duration", &SIMULATED_S.to_string()],
+    );
+    let log_dir = up.log_dir();
+    let output = up.wait(Duration::from_secs(120));
+    let total_wall = t0.elapsed();
+    let text = describe(&output);
+    assert!(
+        output.status.success(),
+        "horton up --lockstep failed: {text}"
+    );
+    let stdout = String::from_utf8_lossy(&output.stdout).to_string();
+    let line = stdout
+        .lines()
+        .find(|l| l.starts_with("horton: lockstep: simulated "))
+        .unwrap_or_else(|| panic!("no lockstep summary line: {text}"));
+    // "horton: lockstep: simulated 20.0 s in 1.23 s wall (...)"
+    let words: Vec<&str> = line.split_whitespace().collect();
+    let simulated_s: f64 = words[3].parse().expect("simulated seconds");
+    let run_wall_s: f64 = words[6].parse().expect("wall seconds");
+    assert!(
+        (simulated_s - SIMULATED_S).abs() < 0.05,
+        "the run reached {simulated_s} simulated s, not {SIMULATED_S}: {line}"
+    );
+    let path = log_dir.join(truth::FILE_NAME);
+    let truth = std::fs::read(&path).expect("sim_truth.csv");
+    let rows = truth::read(&path).expect("ground truth parses");
+    Run {
+        truth,
+        rows,
+        run_wall_s,
+        total_wall,
+        stdout,
+    }
+}
+
+#[test]
+fn lockstep_is_deterministic_safe_and_faster_than_real_time() {
+    // It judges no tight timing (wall < simulated / 2 is the functional
+    // claim of lockstep, with a wide margin), so it runs alongside others.
+    let _untimed = untimed();
+    bin_dir();
+    let a = lockstep_run("a");
+    let b = lockstep_run("b");
+    for (tag, run) in [("a", &a), ("b", &b)] {
+        println!(
+            "run {tag}: {} truth rows, run phase {:.2} s wall, whole horton up {:.2} s",
+            run.rows.len(),
+            run.run_wall_s,
+            run.total_wall.as_secs_f64()
+        );
+    }
+
+    // Same seed, same ground truth, byte for byte.
+    if a.truth != b.truth {
+        let (la, lb): (Vec<&str>, Vec<&str>) = (
+            std::str::from_utf8(&a.truth).unwrap().lines().collect(),
+            std::str::from_utf8(&b.truth).unwrap().lines().collect(),
+        );
+        let first = la
+            .iter()
+            .zip(&lb)
+            .position(|(x, y)| x != y)
+            .unwrap_or(la.len().min(lb.len()));
+        panic!(
+            "the two lockstep runs wrote different ground truth ({} and {} lines); first difference at line {}:\n  a: {}\n  b: {}",
+            la.len(),
+            lb.len(),
+            first + 1,
+            la.get(first).unwrap_or(&"(end)"),
+            lb.get(first).unwrap_or(&"(end)")
+        );
+    }
+
+    // The ground truth covers the whole simulated span, one row per plant step.
+    let config = write_config(&run_dir("lockstep_scenario"), "unused", |t| t);
+    let scenario = Scenario::load(&config);
+    let last = a.rows.last().expect("rows");
+    assert!(
+        last.time_s >= SIMULATED_S - 1e-6,
+        "the ground truth ends at {} s, before the simulated {SIMULATED_S} s",
+        last.time_s
+    );
+    let expected_rows = (SIMULATED_S * 1e9 / scenario.row_ns as f64) as usize;
+    assert!(
+        a.rows.len() >= expected_rows,
+        "{} rows for {SIMULATED_S} s at one per {} ns",
+        a.rows.len(),
+        scenario.row_ns
+    );
+
+    // The stack really drove the robot, and safely.
+    let max = assert_safe(&a.rows, &scenario, "lockstep");
+    assert!(
+        max.iter().any(|&m| m > scenario.t_max_c - 5.0),
+        "no wire came near T_max: the stack did not drive the robot ({max:.2?})"
+    );
+    let limited = a
+        .stdout
+        .lines()
+        .find_map(|l| l.trim().strip_prefix("wires limited by the supervisor: "))
+        .expect("the summary names the limited wires");
+    assert!(
+        limited.contains("S1-"),
+        "S1- should be held at its bound: {limited}"
+    );
+
+    // Lockstep's point: the run takes less wall time than it simulates.
+    for run in [&a, &b] {
+        assert!(
+            run.run_wall_s < SIMULATED_S / 2.0,
+            "the lockstep run took {:.2} s of wall time for {SIMULATED_S} simulated s",
+            run.run_wall_s
+        );
+        assert!(
+            run.total_wall.as_secs_f64() < SIMULATED_S,
+            "horton up --lockstep took {:.2} s in all for {SIMULATED_S} simulated s",
+            run.total_wall.as_secs_f64()
+        );
+    }
+}
+
+#[test]
+fn lockstep_without_the_simulator_is_refused_before_anything_starts() {
+    let _untimed = untimed();
+    let ns = namespace("lockstep_refused");
+    let dir = run_dir("lockstep_refused");
+    let config = write_config(&dir, &ns, |t| {
+        t.replacen("port = \"sim\"", "port = \"simavr\"", 1)
+    });
+    let out = horton_system_tests::launcher::horton_output(&[
+        "up",
+        "--lockstep",
+        "--config",
+        config.to_str().unwrap(),
+        "--log-dir",
+        dir.join("run").to_str().unwrap(),
+    ]);
+    let text = describe(&out);
+    assert_eq!(out.status.code(), Some(2), "{text}");
+    assert!(
+        text.contains("--lockstep runs only against the simulator") && text.contains("simavr"),
+        "{text}"
+    );
+    assert!(
+        !dir.join("run").join("horton.hlog").exists(),
+        "nothing may start: {text}"
+    );
+
+    let config = write_config(&dir, &ns, |t| t);
+    let out = horton_system_tests::launcher::horton_output(&[
+        "up",
+        "--lockstep",
+        "--port",
+        "/dev/ttyACM0",
+        "--config",
+        config.to_str().unwrap(),
+    ]);
+    let text = describe(&out);
+    assert_eq!(out.status.code(), Some(2), "{text}");
+    assert!(text.contains("--port /dev/ttyACM0"), "{text}");
+}
