@@ -48,6 +48,11 @@ pub struct Scenario {
     pub keepalive_ns: u64,
     /// `[sim] step_s`: the ground truth's row interval (its time resolution).
     pub row_ns: u64,
+    /// How long a command written just before a fault may still be on its
+    /// way to the robot: one command frame's time on the wire at
+    /// `robot.baud` plus `sim.usb_latency_max_s` when `sim.serial_timing`
+    /// is on (the robot counts its hold from the frame's last byte), else 0.
+    pub command_in_flight_ns: u64,
     /// The last trajectory waypoint: where the limbs settle.
     pub setpoint_deg: [f64; LIMB_COUNT],
     /// When the trajectory reaches its last waypoint, s after the start.
@@ -79,6 +84,11 @@ impl Scenario {
             frozen_window_ns: ns(c.supervisor.frozen_window_s),
             keepalive_ns: ns(c.driver.keepalive_s),
             row_ns: ns(c.sim.step_s),
+            command_in_flight_ns: if c.sim.serial_timing {
+                ns(horton_protocol::command_frame_wire_s(c.robot.baud) + c.sim.usb_latency_max_s)
+            } else {
+                0
+            },
             setpoint_deg: std::array::from_fn(|j| last.angle_deg[j]),
             setpoint_time_s: last.time_s,
             controller_max_restarts: c.services.controller.max_restarts,
@@ -91,15 +101,16 @@ impl Scenario {
     }
 
     /// How soon the robot must be at zero once the supervisor stops sending
-    /// fresh duties: the robot's hold for the last one, one period for a
-    /// sample in flight, one truth row of resolution.
+    /// fresh duties: one period for a sample in flight, the last command's
+    /// way to the robot, the robot's hold for it, one truth row of resolution.
     pub fn zero_deadline_ns(&self) -> u64 {
-        self.hold_ns + self.period_ns + self.row_ns
+        self.period_ns + self.hold_deadline_ns()
     }
 
     /// How soon the robot must be at zero once nothing writes to the port:
-    /// its own hold and one truth row.
+    /// the last command written may still be on the wire, then the robot's
+    /// own hold, and one truth row.
     pub fn hold_deadline_ns(&self) -> u64 {
-        self.hold_ns + self.row_ns
+        self.command_in_flight_ns + self.hold_ns + self.row_ns
     }
 }

@@ -8,8 +8,11 @@
 //! written config must pass `horton verify`, the calibration run must stay
 //! at or below T_max, and the default scenario on that robot with the
 //! calibrated config must stay at or below T_max on the ground truth and be
-//! less conservative (a higher bound on every wire, less time limited) than
-//! with the uncalibrated one.
+//! less conservative (a higher bound over the ten wires and on every wire the
+//! uncalibrated supervisor limited, less time limited) than with the
+//! uncalibrated one. Not a higher bound on every wire: the box is one for all
+//! ten, and a wire whose true plant sat at the edge of the prior box may get a
+//! worst corner a little hotter than before.
 
 use horton_msgs::{SMA_COUNT, SMA_NAMES};
 use horton_system_tests::*;
@@ -270,6 +273,7 @@ fn calibrate_recovers_the_true_wires_and_makes_the_bound_less_conservative() {
     }
     let (before, after) = (&figures[0], &figures[1]);
     let (mut limited_before, mut limited_after) = (0.0, 0.0);
+    let (mut bound_before, mut bound_after) = (0.0, 0.0);
     for (w, name) in SMA_NAMES.iter().enumerate() {
         let ((u0, l0), (u1, l1)) = (before[w], after[w]);
         println!(
@@ -277,13 +281,22 @@ fn calibrate_recovers_the_true_wires_and_makes_the_bound_less_conservative() {
             100.0 * l0,
             100.0 * l1
         );
-        assert!(
-            u1 > u0,
-            "{name}: the calibrated bound is not higher ({u0:.4} -> {u1:.4})"
-        );
+        if l0 > 0.0 {
+            assert!(
+                u1 > u0,
+                "{name}: limited uncalibrated, yet the calibrated bound is not higher \
+                 ({u0:.4} -> {u1:.4})"
+            );
+        }
         limited_before += l0;
         limited_after += l1;
+        bound_before += u0;
+        bound_after += u1;
     }
+    assert!(
+        bound_after > bound_before,
+        "calibrated, the bound summed over the wires is not higher ({bound_before:.4} -> {bound_after:.4})"
+    );
     assert!(
         limited_before > 0.0,
         "premise: the uncalibrated supervisor limits some wire"

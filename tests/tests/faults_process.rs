@@ -368,8 +368,10 @@ fn driver_sigkill_zeroes_the_robot_and_the_restarted_driver_resumes_control() {
     // Nothing writes commands any more: the robot's own hold zeroes it.
     assert!(
         zero_ns <= scenario.hold_deadline_ns(),
-        "driver SIGKILL: robot at zero only {:.1} ms after the kill (hold_s 20 ms)",
-        ms(zero_ns)
+        "driver SIGKILL: robot at zero only {:.1} ms after the kill (deadline {:.2} ms: the last \
+         command's time on the wire, the robot's hold, one truth row)",
+        ms(zero_ns),
+        ms(scenario.hold_deadline_ns())
     );
     let resume_ns = resume_ns.expect("control never resumed after the driver restart");
     let restart_ns = t_restart.map(|t| t.saturating_sub(t_kill));
@@ -790,8 +792,10 @@ fn launcher_sigkill_leaves_no_service_running_and_the_robot_zeroes() {
     );
     assert!(
         zero_ns <= scenario.hold_deadline_ns(),
-        "launcher SIGKILL: robot at zero only {:.1} ms after the kill (hold_s 20 ms)",
-        ms(zero_ns)
+        "launcher SIGKILL: robot at zero only {:.1} ms after the kill (deadline {:.2} ms: the last \
+         command's time on the wire, the robot's hold, one truth row)",
+        ms(zero_ns),
+        ms(scenario.hold_deadline_ns())
     );
     // And nothing drove it afterwards.
     let end = rows.last().unwrap().mono_ns;

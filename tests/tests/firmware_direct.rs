@@ -422,9 +422,27 @@ fn a_hung_main_loop_is_reset_by_the_avr_watchdog_with_every_output_at_zero() {
         reboot.contains("watchdog reset"),
         "not the watchdog: {reboot}"
     );
+    // The hold (20 ms) or the bound's horizon (two 10-ms periods after the
+    // last pass's start), whichever lapses first, zeroes the outputs while
+    // the loop hangs; both are timer interrupts, and neither waits for the
+    // watchdog (60 ms).
+    // horton-hil reports the zero in the slice it happens, the reboot later.
+    let zeroed = log
+        .lines()
+        .take_while(|l| !(l.contains("the firmware rebooted") && l.contains("watchdog reset")))
+        .filter(|l| l.contains("outputs zeroed by the firmware"))
+        .last()
+        .unwrap_or_else(|| panic!("the firmware did not zero the hung loop's outputs:\n{log}"));
+    let zeroed_ms: f64 = zeroed
+        .split("firmware ")
+        .nth(1)
+        .and_then(|s| s.split(" ms").next())
+        .and_then(|s| s.trim().parse().ok())
+        .unwrap_or_else(|| panic!("cannot read the time from: {zeroed}"));
+    println!("the hung loop's outputs were zeroed {zeroed_ms:.3} ms (MCU clock) after its command");
     assert!(
-        log.contains("outputs zeroed by the firmware"),
-        "the hold did not zero the hung firmware's outputs:\n{log}"
+        zeroed_ms <= 21.0,
+        "the hung loop's outputs stayed on {zeroed_ms:.3} ms > hold 20 ms + 1 ms: {zeroed}"
     );
     assert!(
         driven_before(&rows, t_hang),

@@ -55,10 +55,18 @@ pub enum Slot {
     Supervisor = 1,
     /// Ready once it holds a setpoint (the stock controller only).
     Controller = 2,
+    /// Ready once it has subscribed to every topic, so that its recording
+    /// holds every sample of the run from the first.
+    Logger = 3,
 }
 
 impl Slot {
-    pub const ALL: [Slot; 3] = [Slot::Trajectory, Slot::Supervisor, Slot::Controller];
+    pub const ALL: [Slot; 4] = [
+        Slot::Trajectory,
+        Slot::Supervisor,
+        Slot::Controller,
+        Slot::Logger,
+    ];
 
     pub fn bit(self) -> u32 {
         1 << (self as u32)
@@ -68,6 +76,7 @@ impl Slot {
             Slot::Trajectory => "trajectory",
             Slot::Supervisor => "supervisor",
             Slot::Controller => "controller",
+            Slot::Logger => "logger",
         }
     }
 }

@@ -58,9 +58,13 @@ impl std::fmt::Display for Entry {
 /// Iterates the entries of a log. Only I/O errors and a bad preamble are errors.
 pub struct LogReader<R: Read> {
     src: R,
+    /// Read bytes in `buf[start..end]`; the rest is scratch space that is
+    /// zeroed once when it grows, not on every read (a source that trickles
+    /// one byte per read would otherwise cost a chunk's memset per byte).
     buf: Vec<u8>,
     /// Index in `buf` of the byte at file offset `offset`.
     start: usize,
+    end: usize,
     offset: u64,
     eof: bool,
     done: bool,
@@ -71,8 +75,9 @@ impl<R: Read> LogReader<R> {
     pub fn new(src: R) -> Result<Self, LogError> {
         let mut reader = Self {
             src,
-            buf: Vec::with_capacity(READ_CHUNK),
+            buf: Vec::new(),
             start: 0,
+            end: 0,
             offset: 0,
             eof: false,
             done: false,
@@ -197,7 +202,7 @@ impl<R: Read> LogReader<R> {
     }
 
     fn consume(&mut self, n: usize) {
-        debug_assert!(n <= self.buf.len() - self.start);
+        debug_assert!(n <= self.end - self.start);
         self.start += n;
         self.offset += n as u64;
     }
@@ -205,29 +210,24 @@ impl<R: Read> LogReader<R> {
     /// Reads until `need` bytes are buffered from the current position or the
     /// source ends; returns how many are buffered.
     fn fill(&mut self, need: usize) -> io::Result<usize> {
-        while self.buf.len() - self.start < need && !self.eof {
+        while self.end - self.start < need && !self.eof {
             if self.start > 0 {
-                self.buf.drain(..self.start);
+                self.buf.copy_within(self.start..self.end, 0);
+                self.end -= self.start;
                 self.start = 0;
             }
-            let old = self.buf.len();
-            self.buf.resize(old + READ_CHUNK.max(need - old), 0);
-            let result = self.src.read(&mut self.buf[old..]);
-            let got = match result {
-                Ok(0) => {
-                    self.eof = true;
-                    0
-                }
-                Ok(n) => n,
-                Err(e) if e.kind() == io::ErrorKind::Interrupted => 0,
-                Err(e) => {
-                    self.buf.truncate(old);
-                    return Err(e);
-                }
-            };
-            self.buf.truncate(old + got);
+            let room = need.max(READ_CHUNK);
+            if self.buf.len() < room {
+                self.buf.resize(room, 0);
+            }
+            match self.src.read(&mut self.buf[self.end..]) {
+                Ok(0) => self.eof = true,
+                Ok(n) => self.end += n,
+                Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
+                Err(e) => return Err(e),
+            }
         }
-        Ok(self.buf.len() - self.start)
+        Ok(self.end - self.start)
     }
 }
 

@@ -413,6 +413,9 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
     let mut rx_line = RxLine::new(ns_to_cycles(86_806));
     let mut host_decoder: Decoder<HostFrame> = Decoder::new();
     let mut last_cmd_arrival: Option<u64> = None;
+    // Whether that command asked for any duty: a zero it did not ask for is
+    // the firmware's doing, however soon after it came.
+    let mut last_cmd_asked_duty = false;
     let mut link = LinkMonitor::default();
     let mut read_buf = [0u8; 1024];
     let mut scratch = Vec::new();
@@ -560,8 +563,9 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
             let arrives = rx_line.push(mcu.cycle());
             host_decoder.push(&[b]);
             while let Some(f) = host_decoder.next_frame() {
-                if matches!(f, HostFrame::Command(_)) {
+                if let HostFrame::Command(c) = f {
                     last_cmd_arrival = Some(arrives);
+                    last_cmd_asked_duty = c.duty_counts.iter().any(|&d| d > 0);
                 }
             }
         }
@@ -587,17 +591,19 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
                 }
             );
         }
-        // Outputs that went to zero with no command arriving in the 5 ms
-        // before (a command is applied within ~2 ms under simavr, whose SPI
-        // is slow): the firmware's hold (or its backstop) did it.
+        // Outputs that went to zero though the last command asked for duty,
+        // or with no command arriving in the 5 ms before (a command is
+        // applied within ~2 ms under simavr, whose SPI is slow): the
+        // firmware's hold, horizon, caps or backstop did it.
         if let (Some(z), Some(a)) = (pc.zeroed_at_cycle.take(), last_cmd_arrival)
-            && z > a + ns_to_cycles(5_000_000)
+            && (last_cmd_asked_duty || z > a + ns_to_cycles(5_000_000))
         {
             println!(
                 "horton-hil: outputs zeroed by the firmware {:.3} ms (MCU clock) after the last valid \
-                 command fully arrived (hold expiries {}, backstop trips {})",
-                cycles_to_ns(z - a) as f64 * 1e-6,
+                 command fully arrived (hold expiries {}, bound expiries {}, backstop trips {})",
+                cycles_to_ns(z.saturating_sub(a)) as f64 * 1e-6,
                 s.hold_expiries,
+                s.bound_expiries,
                 s.backstop_trips
             );
         }

@@ -136,6 +136,11 @@ fn run(args: Args, loaded: horton_config::ServiceConfig) -> Result<(), String> {
         waiter.attach(&inputs.driver_stats).map_err(bus_err)?,
         waiter.attach(&inputs.supervisor_state).map_err(bus_err)?,
     ];
+    // Lockstep: the run starts only once every topic is subscribed here
+    // (docs/ARCHITECTURE.md section 11), so no early sample is missed.
+    if let Some(clock) = horton_bus::lockstep::global() {
+        clock.report(horton_bus::lockstep::Slot::Logger, horton_bus::lockstep::NO_LIMIT);
+    }
 
     let start_ns = monotonic_ns();
     let session = Session {

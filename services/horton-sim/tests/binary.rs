@@ -514,7 +514,10 @@ fn a_restarted_simulator_resumes_and_continues_the_truth_after_a_torn_row() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-/// The `driver_child` fixture (examples/driver_child.rs), built once.
+/// The `driver_child` fixture (examples/driver_child.rs), built once, by the
+/// workspace build the suite already ran (`cargo xtask test` builds
+/// `--all-targets` first): building `-p horton-sim` alone would unify
+/// features for this package only and rebuild its dependencies.
 fn driver_child_exe() -> PathBuf {
     static BUILT: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
     BUILT
@@ -524,10 +527,8 @@ fn driver_child_exe() -> PathBuf {
             cmd.current_dir(env!("CARGO_MANIFEST_DIR")).args([
                 "build",
                 "--quiet",
-                "-p",
-                "horton-sim",
-                "--example",
-                "driver_child",
+                "--workspace",
+                "--all-targets",
             ]);
             if !cfg!(debug_assertions) {
                 cmd.arg("--release");

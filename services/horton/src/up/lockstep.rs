@@ -44,7 +44,7 @@ pub fn create(
     // A controller given with --controller is not ours (but for calibrate's
     // excitation): it is not asked to report, and the simulator's answer
     // wait covers it.
-    let mut expected = Slot::Trajectory.bit() | Slot::Supervisor.bit();
+    let mut expected = Slot::Trajectory.bit() | Slot::Supervisor.bit() | Slot::Logger.bit();
     if controller_reports {
         expected |= Slot::Controller.bit();
     }
