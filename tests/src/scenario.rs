@@ -85,7 +85,7 @@ impl Scenario {
             keepalive_ns: ns(c.driver.keepalive_s),
             row_ns: ns(c.sim.step_s),
             command_in_flight_ns: if c.sim.serial_timing {
-                ns(horton_protocol::command_frame_wire_s(c.robot.baud) + c.sim.usb_latency_max_s)
+                ns(c.supervisor_limits().command_wire_s + c.sim.usb_latency_max_s)
             } else {
                 0
             },

@@ -139,7 +139,10 @@ fn run(args: Args, loaded: horton_config::ServiceConfig) -> Result<(), String> {
     // Lockstep: the run starts only once every topic is subscribed here
     // (docs/ARCHITECTURE.md section 11), so no early sample is missed.
     if let Some(clock) = horton_bus::lockstep::global() {
-        clock.report(horton_bus::lockstep::Slot::Logger, horton_bus::lockstep::NO_LIMIT);
+        clock.report(
+            horton_bus::lockstep::Slot::Logger,
+            horton_bus::lockstep::NO_LIMIT,
+        );
     }
 
     let start_ns = monotonic_ns();
