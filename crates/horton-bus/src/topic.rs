@@ -12,6 +12,7 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use iceoryx2::service::header::payload_header::PayloadHeader;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
+use std::cell::Cell;
 use std::fmt::Debug;
 use std::marker::PhantomData;
 
@@ -175,6 +176,7 @@ impl<T: TopicSample> TopicHandle<T> {
         Ok(BusSubscriber {
             port,
             listener,
+            waiters: Cell::new(0),
             name: self.name.clone(),
             _marker: PhantomData,
         })
@@ -214,6 +216,10 @@ pub struct Origin {
 pub struct BusSubscriber<T: TopicSample> {
     port: Subscriber<Service, T, ()>,
     pub(crate) listener: Listener<Service>,
+    /// How many waiters it is attached to now. A listener nobody waits on is
+    /// left notified: then its publishers skip the wake-up syscall for it
+    /// and a drain makes none either (an idle listener costs two).
+    pub(crate) waiters: Cell<u32>,
     name: String,
     _marker: PhantomData<T>,
 }
@@ -223,7 +229,7 @@ impl<T: TopicSample> BusSubscriber<T> {
     /// Drains the listener first, so that a sample arriving meanwhile wakes
     /// the next wait instead of being missed.
     pub fn drain(&self, mut f: impl FnMut(T)) -> Result<usize, BusError> {
-        let _ = self.listener.try_wait(|_| {});
+        self.reset_listener();
         let mut count = 0;
         loop {
             match self.port.receive() {
@@ -244,7 +250,7 @@ impl<T: TopicSample> BusSubscriber<T> {
 
     /// [`drain`](Self::drain), with who published each sample.
     pub fn drain_with_origin(&self, mut f: impl FnMut(T, Origin)) -> Result<usize, BusError> {
-        let _ = self.listener.try_wait(|_| {});
+        self.reset_listener();
         let mut count = 0;
         loop {
             match self.port.receive() {
@@ -269,6 +275,14 @@ impl<T: TopicSample> BusSubscriber<T> {
                     )));
                 }
             }
+        }
+    }
+
+    /// Takes the listener's pending notification, so that the waiter sleeps
+    /// until the next one; nothing to do when no waiter listens.
+    fn reset_listener(&self) {
+        if self.waiters.get() > 0 {
+            let _ = self.listener.try_wait(|_| {});
         }
     }
 

@@ -7,6 +7,7 @@ use iceoryx2::waitset::{WaitSet, WaitSetGuard, WaitSetRunResult};
 use iceoryx2_bb_posix::file_descriptor::{FileDescriptor, FileDescriptorBased};
 use iceoryx2_bb_posix::file_descriptor_set::SynchronousMultiplexing;
 use iceoryx2_bb_posix::signal::SignalHandler;
+use std::cell::Cell;
 use std::time::Duration;
 
 /// Why a wait returned.
@@ -53,6 +54,16 @@ pub struct Waiter {
 /// Keeps an attachment alive; detaches when dropped.
 pub struct Attachment<'w, 'a> {
     _guard: WaitSetGuard<'w, 'a, Service>,
+    /// The attached subscriber's count of waiters (none for a file descriptor).
+    waiters: Option<&'a Cell<u32>>,
+}
+
+impl Drop for Attachment<'_, '_> {
+    fn drop(&mut self) {
+        if let Some(w) = self.waiters {
+            w.set(w.get().saturating_sub(1));
+        }
+    }
 }
 
 impl Waiter {
@@ -78,7 +89,11 @@ impl Waiter {
                     subscriber.name()
                 ))
             })?;
-        Ok(Attachment { _guard: guard })
+        subscriber.waiters.set(subscriber.waiters.get() + 1);
+        Ok(Attachment {
+            _guard: guard,
+            waiters: Some(&subscriber.waiters),
+        })
     }
 
     /// Wakes the waiter whenever `fd` is readable (or hung up).
@@ -88,24 +103,22 @@ impl Waiter {
                 "cannot attach a file descriptor to the WaitSet: {e:?}"
             ))
         })?;
-        Ok(Attachment { _guard: guard })
+        Ok(Attachment {
+            _guard: guard,
+            waiters: None,
+        })
     }
 
     /// Sleeps until an attachment is ready or `timeout` passes.
     pub fn wait(&self, timeout: Duration) -> Result<Wake, BusError> {
-        // A WaitSet refuses to wait on nothing: a waiter used only as a
-        // signal-aware sleep (launcher, trajectory player) gets a tick.
-        let _tick = if self.waitset.is_empty() {
-            Some(
-                self.waitset
-                    .attach_interval(timeout.max(Duration::from_micros(100)))
-                    .map_err(|e| {
-                        BusError::new(format!("cannot attach an interval to the WaitSet: {e:?}"))
-                    })?,
-            )
-        } else {
-            None
-        };
+        // A WaitSet refuses to wait on nothing, and attaching a tick for each
+        // wait costs four syscalls (iceoryx2 reads the epoll limit from
+        // /proc each time): a waiter used only as a signal-aware sleep
+        // (launcher, trajectory player, logger) sleeps in nanosleep, which a
+        // signal cuts short as it does epoll_wait.
+        if self.waitset.is_empty() {
+            return Ok(signal_aware_sleep(timeout));
+        }
         let result = self
             .waitset
             .wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, timeout)
@@ -118,5 +131,25 @@ impl Waiter {
             WaitSetRunResult::Interrupt if SignalHandler::termination_requested() => Wake::Stop,
             _ => Wake::Ready,
         })
+    }
+}
+
+/// Sleeps for `timeout` or until a signal comes; `Stop` for SIGINT/SIGTERM.
+/// As with the WaitSet, a signal between the check and the sleep is seen
+/// when the sleep ends.
+fn signal_aware_sleep(timeout: Duration) -> Wake {
+    if SignalHandler::termination_requested() {
+        return Wake::Stop;
+    }
+    let ts = libc::timespec {
+        tv_sec: timeout.as_secs().min(i32::MAX as u64) as libc::time_t,
+        tv_nsec: libc::c_long::from(timeout.subsec_nanos() as i32),
+    };
+    // SAFETY: a valid timespec; the remainder is not wanted.
+    unsafe { libc::nanosleep(&ts, std::ptr::null_mut()) };
+    if SignalHandler::termination_requested() {
+        Wake::Stop
+    } else {
+        Wake::Ready
     }
 }

@@ -3,9 +3,12 @@
 //!
 //! It never slows the loop: the topics use safe overflow, so a logger that
 //! falls behind loses its oldest queued samples and publishers never wait.
-//! It counts the sequence gaps that causes and says so. Records of one wake
-//! are written topic by topic, so the file is in receive order per topic,
-//! not across topics (sort by `recv_ns` for that).
+//! It counts the sequence gaps that causes and says so. It does not wake on
+//! every sample: it drains every topic on a timer (`batch_interval`), which
+//! a recorder can afford and which costs a few wake-ups a second instead of
+//! one per sample. Records of one drain are written topic by topic, so the
+//! file is in receive order per topic, not across topics (sort by `recv_ns`
+//! for that); `recv_ns` is when the drain took the sample.
 
 mod logfile;
 mod loss;
@@ -18,12 +21,12 @@ use logfile::{LOG_FILE_NAME, Log};
 use loss::LossReport;
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 /// Buffered records reach the file at least this often.
 const FLUSH_INTERVAL_NS: u64 = 100_000_000;
-/// Longest sleep with nothing buffered (a termination signal wakes it at once).
-const IDLE_WAIT: Duration = Duration::from_millis(500);
+/// The longest time between drains (a termination signal wakes it at once).
+const BATCH_MAX: Duration = Duration::from_millis(50);
 /// The environment variable through which the launcher passes the log directory.
 const LOG_DIR_ENV: &str = "HORTON_LOG_DIR";
 
@@ -95,6 +98,27 @@ impl Recorder {
             .err()
             .map(|e| e.to_string())
     }
+
+    /// Drains every topic; the receive errors, per topic.
+    fn drain_all(&mut self, inputs: &Inputs) -> [Option<String>; 6] {
+        [
+            self.drain(&inputs.sensor),
+            self.drain(&inputs.setpoint),
+            self.drain(&inputs.pose_cmd),
+            self.drain(&inputs.safe_cmd),
+            self.drain(&inputs.driver_stats),
+            self.drain(&inputs.supervisor_state),
+        ]
+    }
+}
+
+/// How long the logger sleeps between drains: at most [`BATCH_MAX`], and
+/// short enough that a subscriber buffer of `buffer_samples` holds four
+/// drains' worth of sensor samples at the loop's period (the busiest topics
+/// carry one sample per period), so batching loses nothing.
+fn batch_interval(buffer_samples: usize, period_s: f64) -> Duration {
+    let fill_s = buffer_samples as f64 * period_s / 4.0;
+    Duration::from_secs_f64(fill_s.clamp(0.001, BATCH_MAX.as_secs_f64()))
 }
 
 fn run(args: Args, loaded: horton_config::ServiceConfig) -> Result<(), String> {
@@ -128,14 +152,23 @@ fn run(args: Args, loaded: horton_config::ServiceConfig) -> Result<(), String> {
         supervisor_state: bus.subscriber(buffer).map_err(bus_err)?,
     };
     let waiter = Waiter::new().map_err(bus_err)?;
-    let _attached = [
-        waiter.attach(&inputs.sensor).map_err(bus_err)?,
-        waiter.attach(&inputs.setpoint).map_err(bus_err)?,
-        waiter.attach(&inputs.pose_cmd).map_err(bus_err)?,
-        waiter.attach(&inputs.safe_cmd).map_err(bus_err)?,
-        waiter.attach(&inputs.driver_stats).map_err(bus_err)?,
-        waiter.attach(&inputs.supervisor_state).map_err(bus_err)?,
-    ];
+    let batch = batch_interval(buffer, config.robot.period_s());
+    // Lockstep: simulated time may run many times faster than the wall
+    // clock, so no wall-clock timer bounds what queues up meanwhile: wake on
+    // every sample there. Otherwise nothing is attached and the waiter is a
+    // timer that SIGINT/SIGTERM cut short.
+    let _attached = if horton_bus::lockstep::global().is_some() {
+        vec![
+            waiter.attach(&inputs.sensor).map_err(bus_err)?,
+            waiter.attach(&inputs.setpoint).map_err(bus_err)?,
+            waiter.attach(&inputs.pose_cmd).map_err(bus_err)?,
+            waiter.attach(&inputs.safe_cmd).map_err(bus_err)?,
+            waiter.attach(&inputs.driver_stats).map_err(bus_err)?,
+            waiter.attach(&inputs.supervisor_state).map_err(bus_err)?,
+        ]
+    } else {
+        Vec::new()
+    };
 
     let start_ns = monotonic_ns();
     let session = Session {
@@ -160,7 +193,8 @@ fn run(args: Args, loaded: horton_config::ServiceConfig) -> Result<(), String> {
         .flush()
         .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
     println!(
-        "horton-logger: namespace {ns}, buffer {buffer} samples per topic, recording to {} ({})",
+        "horton-logger: namespace {ns}, buffer {buffer} samples per topic, draining every {} ms, recording to {} ({})",
+        batch.as_secs_f64() * 1e3,
         path.display(),
         opened.how
     );
@@ -169,24 +203,19 @@ fn run(args: Args, loaded: horton_config::ServiceConfig) -> Result<(), String> {
     let mut loss = LossReport::default();
     let mut receive_errors: u64 = 0;
     let mut last_error_report_ns: Option<u64> = None;
+    // On the wall clock (monotonic_ns is simulated time in lockstep).
+    let mut next_drain = Instant::now();
     loop {
-        let timeout = if rec.unflushed {
-            let due = last_flush_ns + FLUSH_INTERVAL_NS;
-            Duration::from_nanos(due.saturating_sub(monotonic_ns()).max(1_000_000))
-        } else {
-            IDLE_WAIT
-        };
-        if waiter.wait(timeout).map_err(bus_err)? == Wake::Stop {
+        // Drains at fixed instants (no drift); after a stall, the next is one interval on.
+        next_drain += batch;
+        let now = Instant::now();
+        if next_drain <= now {
+            next_drain = now + batch;
+        }
+        if waiter.wait(next_drain - now).map_err(bus_err)? == Wake::Stop {
             break;
         }
-        let errors = [
-            rec.drain(&inputs.sensor),
-            rec.drain(&inputs.setpoint),
-            rec.drain(&inputs.pose_cmd),
-            rec.drain(&inputs.safe_cmd),
-            rec.drain(&inputs.driver_stats),
-            rec.drain(&inputs.supervisor_state),
-        ];
+        let errors = rec.drain_all(&inputs);
         if let Some(e) = rec.error.take() {
             return Err(format!("cannot write {}: {e}", path.display()));
         }
@@ -210,6 +239,13 @@ fn run(args: Args, loaded: horton_config::ServiceConfig) -> Result<(), String> {
         }
     }
 
+    // What came since the last drain.
+    for sub_error in rec.drain_all(&inputs).into_iter().flatten() {
+        eprintln!("horton-logger: {sub_error}");
+    }
+    if let Some(e) = rec.error.take() {
+        return Err(format!("cannot write {}: {e}", path.display()));
+    }
     rec.log
         .flush()
         .map_err(|e| format!("cannot write {}: {e}", path.display()))?;

@@ -12,10 +12,10 @@ pub mod supervisor_pid;
 use crate::build_siblings::{bin_dir, ensure_built};
 use child::{ChildEnv, Children};
 use control::{ControlServer, Pending};
-use horton_bus::{Bus, Waiter, Wake};
+use horton_bus::{Bus, BusSubscriber, Waiter, Wake};
 use horton_config::Config;
 use horton_exit::{BAD_CONFIG, OK, SERVICE_FAILED, VERIFY_FAILED};
-use horton_msgs::{ArmState, DriverStats, SafeCommand, SensorSample};
+use horton_msgs::{ArmState, DriverStats, SafeCommand, SensorSample, SupervisorState};
 use machine::{Answer, ServiceSpec, Stack};
 use status::Status;
 use std::path::{Path, PathBuf};
@@ -301,8 +301,13 @@ pub fn run(args: UpArgs) -> u8 {
             topics.supervisor_state.subscriber(1024)?,
         ))
     })();
-    let (sensor_sub, safe_sub, stats_sub, state_sub) = match subs {
-        Ok(s) => s,
+    let status_inputs = match subs {
+        Ok((sensor, safe_cmd, driver_stats, supervisor_state)) => StatusInputs {
+            sensor,
+            safe_cmd,
+            driver_stats,
+            supervisor_state,
+        },
         Err(e) => {
             eprintln!("horton: {e}");
             return SERVICE_FAILED;
@@ -386,6 +391,14 @@ pub fn run(args: UpArgs) -> u8 {
     let mut next_line = start + Duration::from_secs(1);
     let mut next_state_write = start;
     let mut swap_client: Option<Pending> = None;
+    let mut next_status_drain = start;
+    // Lockstep: simulated time may run many times faster than the wall
+    // clock; take the samples every tick so the queues never overflow.
+    let status_drain_every = if lockstep.is_some() {
+        Duration::ZERO
+    } else {
+        STATUS_DRAIN_EVERY
+    };
     let tick = Duration::from_millis(20);
     // One tick: take inputs, feed the machine, carry out what it decided,
     // publish. Nothing in it waits on a client or a child.
@@ -407,10 +420,12 @@ pub fn run(args: UpArgs) -> u8 {
             // Stopping: the stop signal has been seen; just pace the ticks.
             _ => std::thread::sleep(Duration::from_millis(5)),
         }
-        let _ = sensor_sub.drain(|s: SensorSample| status.on_sensor(&s));
-        let _ = safe_sub.drain(|c: SafeCommand| status.on_safe_cmd(&c));
-        let _ = stats_sub.drain(|d: DriverStats| status.on_driver_stats(&d));
-        let _ = state_sub.drain(|v: horton_msgs::SupervisorState| status.on_supervisor_state(&v));
+        // The status needs the samples only by its next line: they are taken
+        // in batches, not every tick (the subscribers queue 1024).
+        if Instant::now() >= next_status_drain {
+            status_inputs.drain_into(&mut status);
+            next_status_drain = Instant::now() + status_drain_every;
+        }
         while let Some(pending) = control.try_next() {
             match stack.request(pending.request.clone(), clock(), &mut children) {
                 Answer::Now(reply) => pending.answer(reply),
@@ -447,6 +462,7 @@ pub fn run(args: UpArgs) -> u8 {
         if let Some(watch) = lockstep_watch.as_mut() {
             let sim = watch.observe();
             if let Some(elapsed_s) = sim.status_due {
+                status_inputs.drain_into(&mut status);
                 println!(
                     "{} | {}",
                     status.line(
@@ -462,6 +478,7 @@ pub fn run(args: UpArgs) -> u8 {
                 stack.stop_all(clock(), OK, &mut children);
             }
         } else if now >= next_line {
+            status_inputs.drain_into(&mut status);
             let swapping = if stack.swap_under_way() {
                 " | swapping the controller"
             } else {
@@ -484,14 +501,38 @@ pub fn run(args: UpArgs) -> u8 {
         }
     };
     state_file::remove(&namespace);
-    let _ = sensor_sub.drain(|s: SensorSample| status.on_sensor(&s));
-    let _ = safe_sub.drain(|c: SafeCommand| status.on_safe_cmd(&c));
+    status_inputs.drain_into(&mut status);
     print_summary(&status, &stack, start.elapsed());
     if let Some(watch) = &lockstep_watch {
         println!("{}", watch.summary(start.elapsed()));
     }
     drop(topics);
     exit_code
+}
+
+/// How often the launcher takes what its status subscribers queued: a
+/// quarter of their buffer at 1 kHz.
+const STATUS_DRAIN_EVERY: Duration = Duration::from_millis(250);
+
+/// What the status line is made from.
+struct StatusInputs {
+    sensor: BusSubscriber<SensorSample>,
+    safe_cmd: BusSubscriber<SafeCommand>,
+    driver_stats: BusSubscriber<DriverStats>,
+    supervisor_state: BusSubscriber<SupervisorState>,
+}
+
+impl StatusInputs {
+    /// Hands everything queued to `status` (a receive error only costs the
+    /// status line some samples).
+    fn drain_into(&self, status: &mut Status) {
+        let _ = self.sensor.drain(|s| status.on_sensor(&s));
+        let _ = self.safe_cmd.drain(|c| status.on_safe_cmd(&c));
+        let _ = self.driver_stats.drain(|d| status.on_driver_stats(&d));
+        let _ = self
+            .supervisor_state
+            .drain(|v| status.on_supervisor_state(&v));
+    }
 }
 
 fn print_notes(stack: &mut Stack) {
