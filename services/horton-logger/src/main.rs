@@ -3,12 +3,14 @@
 //!
 //! It never slows the loop: the topics use safe overflow, so a logger that
 //! falls behind loses its oldest queued samples and publishers never wait.
-//! It counts the sequence gaps that causes and says so. It does not wake on
-//! every sample: it drains every topic on a timer (`batch_interval`), which
-//! a recorder can afford and which costs a few wake-ups a second instead of
-//! one per sample. Records of one drain are written topic by topic, so the
-//! file is in receive order per topic, not across topics (sort by `recv_ns`
-//! for that); `recv_ns` is when the drain took the sample.
+//! It counts the sequence gaps that causes and says so. It wakes once per
+//! sensor sample (whose `recv_ns` is then its arrival here, which tests use
+//! to tell a sample that reached the host stale) and drains every topic at
+//! each wake-up, and on a timer (`batch_interval`) when no sensor samples
+//! come: one wake-up per period instead of one per sample of each topic.
+//! The other topics' `recv_ns` is thus up to a period late. Records of one
+//! drain are written topic by topic, so the file is in receive order per
+//! topic, not across topics (sort by `recv_ns` for that).
 
 mod logfile;
 mod loss;
@@ -21,7 +23,7 @@ use logfile::{LOG_FILE_NAME, Log};
 use loss::LossReport;
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 /// Buffered records reach the file at least this often.
 const FLUSH_INTERVAL_NS: u64 = 100_000_000;
@@ -112,10 +114,10 @@ impl Recorder {
     }
 }
 
-/// How long the logger sleeps between drains: at most [`BATCH_MAX`], and
-/// short enough that a subscriber buffer of `buffer_samples` holds four
-/// drains' worth of sensor samples at the loop's period (the busiest topics
-/// carry one sample per period), so batching loses nothing.
+/// The longest the logger sleeps without a sensor sample: at most
+/// [`BATCH_MAX`], and short enough that a subscriber buffer of
+/// `buffer_samples` holds four drains' worth of samples at the loop's
+/// period (the busiest topics carry one sample per period).
 fn batch_interval(buffer_samples: usize, period_s: f64) -> Duration {
     let fill_s = buffer_samples as f64 * period_s / 4.0;
     Duration::from_secs_f64(fill_s.clamp(0.001, BATCH_MAX.as_secs_f64()))
@@ -153,22 +155,19 @@ fn run(args: Args, loaded: horton_config::ServiceConfig) -> Result<(), String> {
     };
     let waiter = Waiter::new().map_err(bus_err)?;
     let batch = batch_interval(buffer, config.robot.period_s());
-    // Lockstep: simulated time may run many times faster than the wall
-    // clock, so no wall-clock timer bounds what queues up meanwhile: wake on
-    // every sample there. Otherwise nothing is attached and the waiter is a
-    // timer that SIGINT/SIGTERM cut short.
-    let _attached = if horton_bus::lockstep::global().is_some() {
-        vec![
-            waiter.attach(&inputs.sensor).map_err(bus_err)?,
+    // The sensor samples wake it. Lockstep: simulated time may run many
+    // times faster than the wall clock, so no wall-clock timer bounds what
+    // queues up meanwhile: every topic wakes it there.
+    let mut _attached = vec![waiter.attach(&inputs.sensor).map_err(bus_err)?];
+    if horton_bus::lockstep::global().is_some() {
+        _attached.extend([
             waiter.attach(&inputs.setpoint).map_err(bus_err)?,
             waiter.attach(&inputs.pose_cmd).map_err(bus_err)?,
             waiter.attach(&inputs.safe_cmd).map_err(bus_err)?,
             waiter.attach(&inputs.driver_stats).map_err(bus_err)?,
             waiter.attach(&inputs.supervisor_state).map_err(bus_err)?,
-        ]
-    } else {
-        Vec::new()
-    };
+        ]);
+    }
 
     let start_ns = monotonic_ns();
     let session = Session {
@@ -193,7 +192,7 @@ fn run(args: Args, loaded: horton_config::ServiceConfig) -> Result<(), String> {
         .flush()
         .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
     println!(
-        "horton-logger: namespace {ns}, buffer {buffer} samples per topic, draining every {} ms, recording to {} ({})",
+        "horton-logger: namespace {ns}, buffer {buffer} samples per topic, draining at least every {} ms, recording to {} ({})",
         batch.as_secs_f64() * 1e3,
         path.display(),
         opened.how
@@ -203,16 +202,9 @@ fn run(args: Args, loaded: horton_config::ServiceConfig) -> Result<(), String> {
     let mut loss = LossReport::default();
     let mut receive_errors: u64 = 0;
     let mut last_error_report_ns: Option<u64> = None;
-    // On the wall clock (monotonic_ns is simulated time in lockstep).
-    let mut next_drain = Instant::now();
     loop {
-        // Drains at fixed instants (no drift); after a stall, the next is one interval on.
-        next_drain += batch;
-        let now = Instant::now();
-        if next_drain <= now {
-            next_drain = now + batch;
-        }
-        if waiter.wait(next_drain - now).map_err(bus_err)? == Wake::Stop {
+        // A drain at least every `batch` (wall clock), sooner on a sample.
+        if waiter.wait(batch).map_err(bus_err)? == Wake::Stop {
             break;
         }
         let errors = rec.drain_all(&inputs);
