@@ -3,9 +3,14 @@
 //!
 //! It never slows the loop: the topics use safe overflow, so a logger that
 //! falls behind loses its oldest queued samples and publishers never wait.
-//! It counts the sequence gaps that causes and says so. Records of one wake
-//! are written topic by topic, so the file is in receive order per topic,
-//! not across topics (sort by `recv_ns` for that).
+//! It counts the sequence gaps that causes and says so. It wakes once per
+//! sensor sample (whose `recv_ns` is then its arrival here, which tests use
+//! to tell a sample that reached the host stale) and drains every topic at
+//! each wake-up, and on a timer (`batch_interval`) when no sensor samples
+//! come: one wake-up per period instead of one per sample of each topic.
+//! The other topics' `recv_ns` is thus up to a period late. Records of one
+//! drain are written topic by topic, so the file is in receive order per
+//! topic, not across topics (sort by `recv_ns` for that).
 
 mod logfile;
 mod loss;
@@ -22,8 +27,8 @@ use std::time::Duration;
 
 /// Buffered records reach the file at least this often.
 const FLUSH_INTERVAL_NS: u64 = 100_000_000;
-/// Longest sleep with nothing buffered (a termination signal wakes it at once).
-const IDLE_WAIT: Duration = Duration::from_millis(500);
+/// The longest time between drains (a termination signal wakes it at once).
+const BATCH_MAX: Duration = Duration::from_millis(50);
 /// The environment variable through which the launcher passes the log directory.
 const LOG_DIR_ENV: &str = "HORTON_LOG_DIR";
 
@@ -95,6 +100,27 @@ impl Recorder {
             .err()
             .map(|e| e.to_string())
     }
+
+    /// Drains every topic; the receive errors, per topic.
+    fn drain_all(&mut self, inputs: &Inputs) -> [Option<String>; 6] {
+        [
+            self.drain(&inputs.sensor),
+            self.drain(&inputs.setpoint),
+            self.drain(&inputs.pose_cmd),
+            self.drain(&inputs.safe_cmd),
+            self.drain(&inputs.driver_stats),
+            self.drain(&inputs.supervisor_state),
+        ]
+    }
+}
+
+/// The longest the logger sleeps without a sensor sample: at most
+/// [`BATCH_MAX`], and short enough that a subscriber buffer of
+/// `buffer_samples` holds four drains' worth of samples at the loop's
+/// period (the busiest topics carry one sample per period).
+fn batch_interval(buffer_samples: usize, period_s: f64) -> Duration {
+    let fill_s = buffer_samples as f64 * period_s / 4.0;
+    Duration::from_secs_f64(fill_s.clamp(0.001, BATCH_MAX.as_secs_f64()))
 }
 
 fn run(args: Args, loaded: horton_config::ServiceConfig) -> Result<(), String> {
@@ -128,17 +154,21 @@ fn run(args: Args, loaded: horton_config::ServiceConfig) -> Result<(), String> {
         supervisor_state: bus.subscriber(buffer).map_err(bus_err)?,
     };
     let waiter = Waiter::new().map_err(bus_err)?;
-    let _attached = [
-        waiter.attach(&inputs.sensor).map_err(bus_err)?,
-        waiter.attach(&inputs.setpoint).map_err(bus_err)?,
-        waiter.attach(&inputs.pose_cmd).map_err(bus_err)?,
-        waiter.attach(&inputs.safe_cmd).map_err(bus_err)?,
-        waiter.attach(&inputs.driver_stats).map_err(bus_err)?,
-        waiter.attach(&inputs.supervisor_state).map_err(bus_err)?,
-    ];
-    // Lockstep: the run starts only once every topic is subscribed here
-    // (docs/ARCHITECTURE.md section 11), so no early sample is missed.
+    let batch = batch_interval(buffer, config.robot.period_s());
+    // The sensor samples wake it. Lockstep: simulated time may run many
+    // times faster than the wall clock, so no wall-clock timer bounds what
+    // queues up meanwhile: every topic wakes it there.
+    let mut _attached = vec![waiter.attach(&inputs.sensor).map_err(bus_err)?];
     if let Some(clock) = horton_bus::lockstep::global() {
+        _attached.extend([
+            waiter.attach(&inputs.setpoint).map_err(bus_err)?,
+            waiter.attach(&inputs.pose_cmd).map_err(bus_err)?,
+            waiter.attach(&inputs.safe_cmd).map_err(bus_err)?,
+            waiter.attach(&inputs.driver_stats).map_err(bus_err)?,
+            waiter.attach(&inputs.supervisor_state).map_err(bus_err)?,
+        ]);
+        // The run starts only once every topic is subscribed here
+        // (docs/ARCHITECTURE.md section 11), so no early sample is missed.
         clock.report(
             horton_bus::lockstep::Slot::Logger,
             horton_bus::lockstep::NO_LIMIT,
@@ -168,7 +198,8 @@ fn run(args: Args, loaded: horton_config::ServiceConfig) -> Result<(), String> {
         .flush()
         .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
     println!(
-        "horton-logger: namespace {ns}, buffer {buffer} samples per topic, recording to {} ({})",
+        "horton-logger: namespace {ns}, buffer {buffer} samples per topic, draining at least every {} ms, recording to {} ({})",
+        batch.as_secs_f64() * 1e3,
         path.display(),
         opened.how
     );
@@ -178,23 +209,11 @@ fn run(args: Args, loaded: horton_config::ServiceConfig) -> Result<(), String> {
     let mut receive_errors: u64 = 0;
     let mut last_error_report_ns: Option<u64> = None;
     loop {
-        let timeout = if rec.unflushed {
-            let due = last_flush_ns + FLUSH_INTERVAL_NS;
-            Duration::from_nanos(due.saturating_sub(monotonic_ns()).max(1_000_000))
-        } else {
-            IDLE_WAIT
-        };
-        if waiter.wait(timeout).map_err(bus_err)? == Wake::Stop {
+        // A drain at least every `batch` (wall clock), sooner on a sample.
+        if waiter.wait(batch).map_err(bus_err)? == Wake::Stop {
             break;
         }
-        let errors = [
-            rec.drain(&inputs.sensor),
-            rec.drain(&inputs.setpoint),
-            rec.drain(&inputs.pose_cmd),
-            rec.drain(&inputs.safe_cmd),
-            rec.drain(&inputs.driver_stats),
-            rec.drain(&inputs.supervisor_state),
-        ];
+        let errors = rec.drain_all(&inputs);
         if let Some(e) = rec.error.take() {
             return Err(format!("cannot write {}: {e}", path.display()));
         }
@@ -218,6 +237,13 @@ fn run(args: Args, loaded: horton_config::ServiceConfig) -> Result<(), String> {
         }
     }
 
+    // What came since the last drain.
+    for sub_error in rec.drain_all(&inputs).into_iter().flatten() {
+        eprintln!("horton-logger: {sub_error}");
+    }
+    if let Some(e) = rec.error.take() {
+        return Err(format!("cannot write {}: {e}", path.display()));
+    }
     rec.log
         .flush()
         .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
