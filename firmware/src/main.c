@@ -15,6 +15,7 @@
  * 5. the AVR watchdog resets a main loop that stops (about 64 ms). */
 #include <avr/interrupt.h>
 #include <avr/io.h>
+#include <avr/sleep.h>
 #include <avr/wdt.h>
 #include <string.h>
 #include <util/atomic.h>
@@ -225,6 +226,24 @@ static void sample_and_send(void) {
     horton_stats.sensor_frames++;
 }
 
+/* Sleeps (idle: timers, PWM and the UART run on) until the next interrupt,
+ * the 1-ms tick or a byte in or out, unless a byte waits or the next pass
+ * is due: nothing in the loop can be due before one of those. The check
+ * runs with interrupts off, and the instruction after `sei` (the sleep)
+ * runs before any interrupt, so a byte that arrives in between still wakes
+ * the loop at once. Saves the Mega's power; simavr skips the idle cycles
+ * instead of interpreting the polling loop (several times faster). */
+static void idle_until_interrupt(uint32_t next_ms) {
+    cli();
+    if (!uart_rx_pending() && (int32_t)(tick_millis() - next_ms) < 0) {
+        sleep_enable();
+        sei();
+        sleep_cpu();
+        sleep_disable();
+    }
+    sei();
+}
+
 int main(void) {
     pwm_init();
     if (horton_boot_magic != 0x484F5254UL) { /* "HORT": first power-up */
@@ -245,6 +264,7 @@ int main(void) {
     max31855_init();
     angle_init();
     wdt_enable(WDTO_60MS);
+    set_sleep_mode(SLEEP_MODE_IDLE);
     sei();
 
     static const uint8_t idle = 0x00; /* ends whatever the host had buffered */
@@ -272,5 +292,6 @@ int main(void) {
         horton_stats.hold_expiries = tick_hold_expiries();
         horton_stats.bound_expiries = tick_bound_expiries();
         horton_stats.rx_overruns = uart_rx_overruns();
+        idle_until_interrupt(next_ms);
     }
 }

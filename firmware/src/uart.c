@@ -49,6 +49,8 @@ int16_t uart_read(void) {
     return b;
 }
 
+uint8_t uart_rx_pending(void) { return rx_tail != rx_head; }
+
 uint8_t uart_write(const uint8_t *p, size_t n) {
     uint8_t used = (uint8_t)((tx_head - tx_tail) & (TX_SIZE - 1));
     if (n > (size_t)(TX_SIZE - 1 - used)) return 0;

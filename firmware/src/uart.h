@@ -8,6 +8,8 @@
 void uart_init(void);
 /* The next received byte, or -1. */
 int16_t uart_read(void);
+/* Whether a received byte waits to be read. */
+uint8_t uart_rx_pending(void);
 /* Queues bytes; returns 0 if they do not fit (nothing queued). */
 uint8_t uart_write(const uint8_t *p, size_t n);
 /* Bytes lost because the receive ring was full. */
