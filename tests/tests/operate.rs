@@ -98,8 +98,11 @@ fn estop_latches_across_a_supervisor_restart_and_disarm_arm_and_swap_work() {
 
     // Disarm zeroes the robot as soon as an e-stop does, and keeps it there.
     let rows = truth_until(&up, t_arm + resumed_ns + 500_000_000);
+    // The truth file is written in chunks: judge at its newest row, not at
+    // now, which may be past it by a chunk.
+    let newest_ns = rows.last().map_or(0, |r| r.mono_ns);
     assert!(
-        driven_before(&rows, monotonic_ns()),
+        driven_before(&rows, newest_ns),
         "premise: the robot is driven before the disarm"
     );
     horton(&ns, &["disarm"]);

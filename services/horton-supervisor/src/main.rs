@@ -103,11 +103,7 @@ fn run(args: Args) -> Result<(), (u8, String)> {
     let waiter = Waiter::new().map_err(bus_err)?;
     let _a = waiter.attach(&sensor_sub).map_err(bus_err)?;
     let _b = waiter.attach(&pose_sub).map_err(bus_err)?;
-    // The arm state wakes the supervisor only until it is first heard (a
-    // lockstep run waits for that). After that it is read at every wake-up,
-    // before anything is gated, which is when it takes effect anyway: the
-    // launcher's heartbeat every 20 ms then costs no wake-ups here.
-    let mut arm_wakes = Some(waiter.attach(&arm_sub).map_err(bus_err)?);
+    let _c = waiter.attach(&arm_sub).map_err(bus_err)?;
 
     let wait_ns = (config.supervisor.pose_cmd_wait_s * 1e9) as u64;
     let mut pairing = Pairing::new(wait_ns);
@@ -135,7 +131,6 @@ fn run(args: Args) -> Result<(), (u8, String)> {
         }
         if let Some(state) = arm_sub.latest().map_err(bus_err)? {
             apply_arm_state(&mut supervisor, state);
-            drop(arm_wakes.take());
             // Lockstep: the run starts only once the launcher's arm state is
             // in force here (docs/ARCHITECTURE.md section 11).
             if let Some(clock) = horton_bus::lockstep::global()
