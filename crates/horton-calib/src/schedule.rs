@@ -104,7 +104,10 @@ impl ExcitationPlan {
     pub fn longest_s(&self) -> f64 {
         let per_wire =
             self.rest_s + self.steps.iter().map(|s| s.hold_s).sum::<f64>() + self.cooldown_max_s;
-        per_wire * self.wires.len() as f64
+        let first_rest_extra =
+            (horton_safety::REST_UNPOWERED_S + horton_safety::REST_WINDOW_S + 0.5 - self.rest_s)
+                .max(0.0);
+        per_wire * self.wires.len() as f64 + first_rest_extra
     }
 }
 
@@ -225,6 +228,20 @@ impl Excitation {
         &self.step_duty[position]
     }
 
+    /// The current wire's rest. The first one is at least long enough for
+    /// the supervisor's rest check (crates/horton-safety/src/rest.rs: 2 s
+    /// unpowered, then a 1-s window), so that a thermocouple that disagrees
+    /// with the room is distrusted before anything is fitted to it.
+    fn rest_s(&self) -> f64 {
+        if self.index == 0 {
+            self.plan
+                .rest_s
+                .max(horton_safety::REST_UNPOWERED_S + horton_safety::REST_WINDOW_S + 0.5)
+        } else {
+            self.plan.rest_s
+        }
+    }
+
     /// What happened since the last call.
     pub fn take_events(&mut self) -> Vec<Event> {
         std::mem::take(&mut self.events)
@@ -254,7 +271,7 @@ impl Excitation {
             let reading = readings_c[wire];
             let elapsed = now_s - self.phase_start_s;
             let next = match self.phase {
-                Phase::Rest if elapsed >= self.plan.rest_s => {
+                Phase::Rest if elapsed >= self.rest_s() => {
                     // Only a valid reading can be the starting temperature.
                     if reading.is_finite() {
                         self.start_reading_c = reading;
@@ -418,17 +435,18 @@ mod tests {
         let mut ex = Excitation::new(ExcitationPlan::standard(vec![3], 70.0), &prior());
         let mut r = [25.0; SMA_COUNT];
         r[3] = f64::NAN;
-        for k in 0..300 {
+        // Past the first wire's rest (3.5 s: the supervisor's rest check).
+        for k in 0..400 {
             let o = ex.on_sample(k as f64 * 0.01, &r);
             assert_eq!(o.duty, [0.0; SMA_COUNT]);
             assert_eq!(o.phase, Phase::Rest, "no start reading yet");
         }
         r[3] = 25.0;
-        let o = ex.on_sample(3.0, &r);
+        let o = ex.on_sample(4.0, &r);
         assert_eq!(o.phase, Phase::Step(0));
         assert!(o.duty[3] > 0.0);
         r[3] = f64::NAN;
-        assert_eq!(ex.on_sample(3.01, &r).duty, [0.0; SMA_COUNT]);
+        assert_eq!(ex.on_sample(4.01, &r).duty, [0.0; SMA_COUNT]);
     }
 
     #[test]

@@ -65,6 +65,9 @@ fn nanos(s: f64) -> u64 {
 pub(crate) struct IssuedDuties {
     entries: VecDeque<(u64, [f32; SMA_COUNT])>,
     first_ns: Option<u64>,
+    /// When a non-zero duty was last issued, kept however old (the entries
+    /// reach back only two horizons; the rest check asks about seconds).
+    last_powered_ns: Option<u64>,
     /// A command may be in force up to this long after it was issued.
     horizon_ns: u64,
     /// The robot zeroes a wire this long after the last command arrived.
@@ -76,6 +79,7 @@ impl IssuedDuties {
         IssuedDuties {
             entries: VecDeque::with_capacity(512),
             first_ns: None,
+            last_powered_ns: None,
             horizon_ns: nanos(limits.bound_horizon_s() + TIMING_SLACK_S),
             hold_ns: nanos(limits.hold_s),
         }
@@ -90,6 +94,18 @@ impl IssuedDuties {
             self.entries.pop_front();
         }
         self.entries.push_back((now_ns, duty));
+        if duty.iter().any(|&d| d > 0.0) {
+            self.last_powered_ns = Some(now_ns);
+        }
+    }
+
+    /// Whether no wire can have been powered at any time since `from_ns`:
+    /// nothing non-zero issued from one horizon before it (a command may be
+    /// in force that long), and the record reaches back that far.
+    pub(crate) fn unpowered_since(&self, from_ns: u64) -> bool {
+        let start = from_ns.saturating_sub(self.horizon_ns);
+        let known = self.first_ns.is_some_and(|first| first <= start);
+        known && self.last_powered_ns.is_none_or(|t| t < start)
     }
 
     fn in_window(
@@ -336,6 +352,36 @@ mod tests {
         // After the last command plus the hold, the wire may be unpowered.
         assert_eq!(d.min_in_force(1, 1_200 * MS, 1_215 * MS), 0.0);
         assert_eq!(d.min_in_force(1, 1_180 * MS, 1_190 * MS), 0.5);
+    }
+
+    #[test]
+    fn unpowered_since_remembers_a_duty_older_than_the_entries() {
+        let l = SupervisorLimits::default(); // horizon 40 ms
+        let mut d = IssuedDuties::new(&l);
+        let t = |ms: u64| (10_000 + ms) * MS;
+        // Zeros from 0 ms: nothing known before the first record.
+        d.record(t(0), [0.0; SMA_COUNT]);
+        assert!(!d.unpowered_since(t(0)));
+        let mut powered = [0.0; SMA_COUNT];
+        powered[3] = 0.2;
+        // Wire 3 powered at 1000 ms, zeros after it for 3 s: the entries
+        // forget it within 0.2 s, the check must not.
+        for k in 1..=400u64 {
+            let duty = if k == 100 { powered } else { [0.0; SMA_COUNT] };
+            d.record(t(k * 10), duty);
+        }
+        assert_eq!(
+            d.max_in_force(3, t(2_000), t(2_010)),
+            0.0,
+            "the entries forgot it"
+        );
+        assert!(!d.unpowered_since(t(900)), "powered at 1000 ms");
+        assert!(
+            !d.unpowered_since(t(1_030)),
+            "within one horizon of 1000 ms"
+        );
+        assert!(d.unpowered_since(t(1_050)));
+        assert!(d.unpowered_since(t(2_000)));
     }
 
     #[test]

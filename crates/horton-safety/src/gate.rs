@@ -315,8 +315,9 @@ impl Supervisor {
         });
         if let Some(rest) = self.rest.as_mut() {
             let rest_from_ns = measured_ns.saturating_sub((REST_UNPOWERED_S * 1e9) as u64);
-            let unpowered = (0..SMA_COUNT)
-                .all(|i| self.issued.max_in_force(i, rest_from_ns, measured_ns) == 0.0);
+            // Not from the issued duties' entries: they reach back only two
+            // horizons, so a wire powered 0.2 s ago looked unpowered for 2 s.
+            let unpowered = self.issued.unpowered_since(rest_from_ns);
             // Every reading that is there, whatever else the other rules say
             // of it: the check compares thermocouples, not verdicts.
             let readings = core::array::from_fn(|i| {
