@@ -14,6 +14,7 @@
 
 mod config_edit;
 mod drive;
+mod hil;
 mod judge;
 mod python;
 mod recording;
@@ -21,6 +22,7 @@ mod scenario;
 
 pub use config_edit::replace_once;
 pub use drive::*;
+pub use hil::{OUTPUTS_ZEROED, zeroed_after_ms};
 pub use judge::*;
 pub use python::*;
 pub use recording::LogData;

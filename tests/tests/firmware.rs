@@ -151,7 +151,7 @@ fn driver_sigkill_the_firmwares_hold_zeroes_every_output() {
     let hil_log = || std::fs::read_to_string(log_dir.join("sim.log")).unwrap_or_default();
     let before = hil_log()
         .lines()
-        .filter(|l| l.contains("outputs zeroed by the firmware"))
+        .filter(|l| l.contains(OUTPUTS_ZEROED))
         .count();
     // Kill while a wire is driven, so that the hold has something to zero.
     wait_until(Duration::from_secs(5), "a driven instant", || {
@@ -168,10 +168,7 @@ fn driver_sigkill_the_firmwares_hold_zeroes_every_output() {
         "horton-hil to report the firmware zeroing the outputs",
         || {
             let log = hil_log();
-            let found: Vec<&str> = log
-                .lines()
-                .filter(|l| l.contains("outputs zeroed by the firmware"))
-                .collect();
+            let found: Vec<&str> = log.lines().filter(|l| l.contains(OUTPUTS_ZEROED)).collect();
             if found.len() > before {
                 line = found[before].to_string();
                 true
@@ -180,12 +177,7 @@ fn driver_sigkill_the_firmwares_hold_zeroes_every_output() {
             }
         },
     );
-    let held_ms: f64 = line
-        .split("firmware ")
-        .nth(1)
-        .and_then(|s| s.split(" ms").next())
-        .and_then(|s| s.trim().parse().ok())
-        .unwrap_or_else(|| panic!("cannot read the time from: {line}"));
+    let held_ms = zeroed_after_ms(&line);
     println!("after the driver's SIGKILL: {line}");
     println!(
         "the firmware's hold zeroed every output {held_ms:.3} ms (MCU clock) after the last command"

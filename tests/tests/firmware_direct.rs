@@ -430,15 +430,10 @@ fn a_hung_main_loop_is_reset_by_the_avr_watchdog_with_every_output_at_zero() {
     let zeroed = log
         .lines()
         .take_while(|l| !(l.contains("the firmware rebooted") && l.contains("watchdog reset")))
-        .filter(|l| l.contains("outputs zeroed by the firmware"))
+        .filter(|l| l.contains(OUTPUTS_ZEROED))
         .last()
         .unwrap_or_else(|| panic!("the firmware did not zero the hung loop's outputs:\n{log}"));
-    let zeroed_ms: f64 = zeroed
-        .split("firmware ")
-        .nth(1)
-        .and_then(|s| s.split(" ms").next())
-        .and_then(|s| s.trim().parse().ok())
-        .unwrap_or_else(|| panic!("cannot read the time from: {zeroed}"));
+    let zeroed_ms = zeroed_after_ms(zeroed);
     println!("the hung loop's outputs were zeroed {zeroed_ms:.3} ms (MCU clock) after its command");
     assert!(
         zeroed_ms <= 21.0,
