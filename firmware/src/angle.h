@@ -11,5 +11,7 @@ void angle_init(void);
  * read (then the value is HORTON_FIXED_INVALID). Calls idle() while it waits
  * so that the caller can serve the UART. */
 uint8_t angle_read(uint8_t j, int16_t *alpha_centi_deg, void (*idle)(void));
+/* Whether a reading is in progress (idle() may sleep until it ends). */
+uint8_t angle_busy(void);
 
 #endif

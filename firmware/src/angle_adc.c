@@ -3,15 +3,22 @@
  * at either rail (0 or 1023) is an open or shorted sensor: invalid. */
 #include "angle.h"
 
+#include <avr/interrupt.h>
 #include <avr/io.h>
 
 #include "protocol.h"
 
 void angle_init(void) {
-    ADMUX = (1 << REFS0);                                               /* AVCC */
-    ADCSRA = (1 << ADEN) | (1 << ADPS2) | (1 << ADPS1) | (1 << ADPS0); /* 125 kHz */
+    ADMUX = (1 << REFS0); /* AVCC */
+    /* 125 kHz; the conversion-complete interrupt only wakes the core (the
+     * caller's idle sleeps until an interrupt). */
+    ADCSRA = (1 << ADEN) | (1 << ADIE) | (1 << ADPS2) | (1 << ADPS1) | (1 << ADPS0);
     DIDR0 = 0x1F;
 }
+
+EMPTY_INTERRUPT(ADC_vect);
+
+uint8_t angle_busy(void) { return (ADCSRA & (1 << ADSC)) != 0; }
 
 uint8_t angle_read(uint8_t j, int16_t *alpha, void (*idle)(void)) {
     ADMUX = (uint8_t)((1 << REFS0) | (j & 0x07));
@@ -23,6 +30,9 @@ uint8_t angle_read(uint8_t j, int16_t *alpha, void (*idle)(void)) {
         *alpha = HORTON_FIXED_INVALID;
         return 0;
     }
-    *alpha = (int16_t)(((int32_t)adc - 512) * 18000L / 1024L);
+    /* / 1024 rounding toward zero, as a shift of the magnitude (avr-gcc -Os
+     * calls the 32-bit divide for a signed / 1024). */
+    int32_t x = ((int32_t)adc - 512) * 18000L;
+    *alpha = (int16_t)(x >= 0 ? x >> 10 : -((-x) >> 10));
     return 1;
 }

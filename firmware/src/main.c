@@ -185,8 +185,25 @@ static void serve_rx(void) {
         case HORTON_RX_GOT_HELLO_REQUEST: send_hello(); break;
         default: break;
         }
+        /* The counts change only at a delimiter; copied per byte, not per
+         * call: this runs in every wait. */
+        if (b == 0) horton_stats.rx = rx.stats;
     }
-    horton_stats.rx = rx.stats;
+}
+
+/* The ADC's wait: the UART served, and the core idle between interrupts
+ * (the conversion's own, ADC_vect, wakes it) instead of polling: quieter
+ * for the ADC on a real Mega, and simavr skips the idle cycles. */
+static void serve_rx_then_idle(void) {
+    serve_rx();
+    cli();
+    if (!uart_rx_pending() && angle_busy()) {
+        sleep_enable();
+        sei();
+        sleep_cpu();
+        sleep_disable();
+    }
+    sei();
 }
 
 static void sample_and_send(void) {
@@ -208,7 +225,7 @@ static void sample_and_send(void) {
     last_pass_ms = pass_start_ms;
     have_pass = 1;
     for (uint8_t j = 0; j < LIMB_COUNT; j++) {
-        if (angle_read(j, &s.alpha_centi_deg[j], serve_rx)) s.valid |= (uint16_t)(1u << (10 + j));
+        if (angle_read(j, &s.alpha_centi_deg[j], serve_rx_then_idle)) s.valid |= (uint16_t)(1u << (10 + j));
     }
     uint16_t before = backstop.tripped;
     backstop_update(&backstop, s.temperature_centi_c, s.valid, (int16_t)(BACKSTOP_C * 100),
@@ -221,6 +238,10 @@ static void sample_and_send(void) {
         }
     }
     horton_stats.backstop_trips = backstop.trips;
+    /* Once a pass, not per wake-up (the loop wakes for every UART byte). */
+    horton_stats.hold_expiries = tick_hold_expiries();
+    horton_stats.bound_expiries = tick_bound_expiries();
+    horton_stats.rx_overruns = uart_rx_overruns();
     backstop_led();
     send(HORTON_SENSOR, &s, sizeof s);
     horton_stats.sensor_frames++;
@@ -289,9 +310,6 @@ int main(void) {
             next_ms += PERIOD_MS;
             sample_and_send();
         }
-        horton_stats.hold_expiries = tick_hold_expiries();
-        horton_stats.bound_expiries = tick_bound_expiries();
-        horton_stats.rx_overruns = uart_rx_overruns();
         idle_until_interrupt(next_ms);
     }
 }

@@ -77,6 +77,8 @@ typedef struct {
 } horton_rx_t;
 
 uint32_t horton_crc32(const uint8_t *p, size_t n);
+/* Its table, for the codec test (on the AVR it is in flash: pgm_read_dword). */
+extern const uint32_t CRC32_TABLE[256];
 size_t horton_cobs_encode(const uint8_t *in, size_t n, uint8_t *out);
 int horton_cobs_decode(const uint8_t *in, size_t n, uint8_t *out);
 /* A whole wire frame (COBS + 0x00) into wire (>= HORTON_WIRE_MAX bytes). */

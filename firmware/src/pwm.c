@@ -2,6 +2,9 @@
 
 #include <avr/io.h>
 
+_Static_assert(PWM_PERIOD % 400u == 0 && PWM_PERIOD / 400u * 10000u <= 65535u,
+               "pwm_set's 16-bit counts * PWM_PERIOD / 10000");
+
 /* One output: its compare register, control register and COMnx1 bit, port. */
 typedef struct {
     volatile uint16_t *ocr;
@@ -50,7 +53,9 @@ void pwm_set(const uint16_t d[10]) {
     uint8_t any = 0;
     for (uint8_t i = 0; i < 10; i++) {
         uint16_t counts = d[i] > 10000u ? 10000u : d[i];
-        uint16_t high = (uint16_t)((uint32_t)counts * PWM_PERIOD / 10000u);
+        /* counts * PWM_PERIOD / 10000 = counts * 4 / 25, floored; 16-bit
+         * (<= 40000): a 32-bit divide per output per command was avoidable. */
+        uint16_t high = (uint16_t)(counts * (uint16_t)(PWM_PERIOD / 400u)) / 25u;
         *OUT[i].ocr = high ? high - 1 : 0;
         if (high == 0) {
             *OUT[i].tccra &= (uint8_t)~(1u << OUT[i].com_bit);

@@ -95,6 +95,12 @@ int main(int argc, char **argv) {
     const char *WIRE = "Each line is a whole frame", *RAW = "The same frames before COBS";
 
     CHECK(horton_crc32((const uint8_t *)"123456789", 9) == 0xCBF43926UL, "CRC check value");
+    for (uint32_t i = 0; i < 256; i++) {
+        uint32_t c = i;
+        for (int k = 0; k < 8; k++) c = (c >> 1) ^ (0xEDB88320UL & (0UL - (c & 1UL)));
+        CHECK(CRC32_TABLE[i] == c, "CRC32_TABLE[%u] is %08lx, the bitwise step gives %08lx", (unsigned)i,
+              (unsigned long)CRC32_TABLE[i], (unsigned long)c);
+    }
 
     /* hello */
     horton_hello_t h = {HORTON_VERSION, 10, 5, 20, 10};

@@ -62,13 +62,21 @@ fn firmware_codec_matches_the_protocol_vectors() {
     assert!(text.contains("codec_test: ok"), "{text}");
 }
 
+/// The default scenario against the firmware on the lockstep clock (the
+/// MCU's, docs/ARCHITECTURE.md section 11): what the firmware and the stack
+/// do together, whatever this machine's speed. horton-hil runs the MCU 2-3x
+/// faster than real time on a quiet 2-core VM, but a CI machine whose vCPUs
+/// are stolen for tens of ms at a time cannot hold it in step with real time
+/// (stale frames, zeros, limbs that sag): the settling claim is about the
+/// control, not about the machine. The real-time runs below (the hold after
+/// a driver SIGKILL, line faults) check safety and timing on the wall clock.
 #[test]
 fn default_scenario_against_the_firmware_is_safe_and_settles() {
     let _serial = serial();
     let (_ns, dir, config) = firmware_config("fw_full");
-    let up = Up::start(&_ns, &dir, &config, &["--duration", "25"]);
+    let up = Up::start(&_ns, &dir, &config, &["--lockstep", "--duration", "25"]);
     let log_dir = up.log_dir();
-    let output = up.wait(Duration::from_secs(90));
+    let output = up.wait(Duration::from_secs(120));
     let text = describe(&output);
     println!("{text}");
     assert!(output.status.success(), "horton up failed: {text}");
@@ -85,30 +93,43 @@ fn default_scenario_against_the_firmware_is_safe_and_settles() {
         println!("  {l}");
     }
     assert!(
-        hil.contains("simulated ATmega2560"),
-        "the robot was not horton-hil:\n{hil}"
+        hil.contains("simulated ATmega2560") && hil.contains("lockstep: the run starts"),
+        "the robot was not horton-hil on the lockstep clock:\n{hil}"
     );
-    let boots = hil
+    // The driver opens the port as the run starts: the board resets then
+    // (DTR, as a Mega does), once, and never else.
+    let opens = hil
         .lines()
-        .filter(|l| l.contains("the firmware rebooted"))
+        .filter(|l| l.contains("the port was opened: the board resets"))
         .count();
-    // Once when the driver opened the port (DTR, as on a Mega), never else.
-    let on_open = hil
-        .lines()
-        .filter(|l| l.contains("(external reset: the port was opened)"))
-        .count();
-    assert_eq!(
-        on_open, 1,
-        "one reset as the driver opened the port:\n{hil}"
+    assert_eq!(opens, 1, "one reset as the driver opened the port:\n{hil}");
+    assert!(
+        !hil.lines()
+            .any(|l| l.contains("the firmware rebooted") && !l.contains("the port was opened")),
+        "the firmware reset during the run:\n{hil}"
     );
-    assert_eq!(boots, 1, "the firmware reset during the run:\n{hil}");
+    let counters = hil
+        .lines()
+        .rev()
+        .find(|l| l.contains("firmware: boots"))
+        .unwrap_or_else(|| panic!("no firmware counters:\n{hil}"));
+    assert!(
+        counters.contains("boots 1 (reset cause 0x02)"),
+        "one boot, from the external reset (EXTRF) of the port's opening: {counters}"
+    );
+    // Every sensor frame answered in time, none waited on.
+    let summary = hil
+        .lines()
+        .find(|l| l.contains("horton-hil: lockstep:") && l.contains("answers late"))
+        .unwrap_or_else(|| panic!("no lockstep summary:\n{hil}"));
+    assert!(
+        summary.contains(" 0 answers late, 0 participant deadlines late"),
+        "{summary}"
+    );
+    assert_eq!(counter(&hil, "hold expiries"), 0, "the hold lapsed: {hil}");
 
     let rows = truth::read(&log_dir.join(truth::FILE_NAME)).expect("ground truth");
-    assert!(
-        rows.len() > 15_000,
-        "too little ground truth: {} rows",
-        rows.len()
-    );
+    assert_eq!(rows.len(), 25_001, "one row per simulated ms of the 25 s");
     let max = max_temps(&rows);
     println!("max ground-truth temperature per wire {max:.3?}");
     for (i, m) in max.iter().enumerate() {
@@ -222,12 +243,15 @@ fn counter(log: &str, key: &str) -> u64 {
         .unwrap_or_else(|| panic!("no '{key}' in: {line}"))
 }
 
+/// On the lockstep clock (see the default scenario above): what is counted
+/// and what gets through depends on the codec, not on how fast this machine
+/// runs simavr.
 #[test]
 fn garbage_and_bit_flips_on_the_uart_are_counted_and_the_stack_carries_on() {
     let _serial = serial();
     let faults = "\n[sim.faults]\nbit_flip_rate = 0.0005\ngarbage_rate = 0.05\n";
     let (ns, dir, config) = firmware_config_with("fw_garbage", faults);
-    let up = Up::start(&ns, &dir, &config, &["--duration", "12"]);
+    let up = Up::start(&ns, &dir, &config, &["--lockstep", "--duration", "12"]);
     let log_dir = up.log_dir();
     let output = up.wait(Duration::from_secs(60));
     let text = describe(&output);
@@ -255,8 +279,10 @@ fn garbage_and_bit_flips_on_the_uart_are_counted_and_the_stack_carries_on() {
         dropped > 0,
         "no corrupt frame reached the firmware's counters:\n{hil}"
     );
-    // The stack carries on: ~100 commands a second got through.
-    assert!(commands > 800, "only {commands} commands applied in 12 s");
+    // The stack carries on: of the ~1200 sensor frames of 12 s, each
+    // answered by a command, all but the few that either corruption hit
+    // got through.
+    assert!(commands > 1000, "only {commands} commands applied in 12 s");
     let rows = truth::read(&log_dir.join(truth::FILE_NAME)).expect("ground truth");
     let max = max_temps(&rows);
     for (i, m) in max.iter().enumerate() {

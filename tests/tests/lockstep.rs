@@ -152,12 +152,12 @@ fn lockstep_is_deterministic_safe_and_faster_than_real_time() {
 }
 
 #[test]
-fn lockstep_without_the_simulator_is_refused_before_anything_starts() {
+fn lockstep_without_a_simulated_robot_is_refused_before_anything_starts() {
     let _untimed = untimed();
     let ns = namespace("lockstep_refused");
     let dir = run_dir("lockstep_refused");
     let config = write_config(&dir, &ns, |t| {
-        t.replacen("port = \"sim\"", "port = \"simavr\"", 1)
+        t.replacen("port = \"sim\"", "port = \"/dev/ttyACM0\"", 1)
     });
     let out = horton_system_tests::launcher::horton_output(&[
         "up",
@@ -170,7 +170,8 @@ fn lockstep_without_the_simulator_is_refused_before_anything_starts() {
     let text = describe(&out);
     assert_eq!(out.status.code(), Some(2), "{text}");
     assert!(
-        text.contains("--lockstep runs only against the simulator") && text.contains("simavr"),
+        text.contains("--lockstep runs only against a simulated robot")
+            && text.contains("/dev/ttyACM0"),
         "{text}"
     );
     assert!(

@@ -3,7 +3,8 @@
  * - UART0: bytes out recorded with the cycle they were written at; bytes in
  *   raised into simavr's receive FIFO, which clocks them at the baud rate;
  * - SPI: ten MAX31855 converters, selected by PA0..PA7, PC0, PC1 (low);
- *   each latches the word the harness set when its chip select falls;
+ *   each latches the word the harness set when its chip select falls; a
+ *   byte takes the 8 SCK periods it takes on the chip (fix_spi_timing);
  * - ADC0..4: the harness's millivolts;
  * - the ten PWM outputs read back from the timers' registers every
  *   SAMPLE_CYCLES, changes recorded with their cycle.
@@ -49,6 +50,8 @@ typedef struct {
     uint8_t port_a, port_c;
     uint32_t spi_unselected; /* transfers with no or several chip selects */
     avr_irq_t *spi_in;
+    avr_spi_t *spi;
+    uint32_t spi_retimed, spi_untimed; /* bytes given their SCK time; not found */
     avr_irq_t *adc_in[5];
     avr_irq_t *uart_in;
     avr_uart_t *uart;
@@ -209,6 +212,34 @@ static void on_spi_out(avr_irq_t *irq, uint32_t v, void *param) {
     avr_raise_irq(h->spi_in, reply);
 }
 
+/* simavr 1.6 finishes every SPI byte 100 us after the write to SPDR, a
+ * fixed delay whatever SPCR says (its avr_spi.c: "should be speed
+ * dependent"): at the firmware's clock/4 a byte takes 2 us, and ten
+ * MAX31855 reads took 4 ms of each 10-ms pass instead of 0.1 ms, the MCU
+ * busy-waiting on SPIF for all of it. Called after simavr's own SPDR write
+ * handler (simavr chains them), this moves the byte's completion, the one
+ * cycle timer simavr just queued with the SPI module as its parameter, to
+ * 8 SCK periods: SPCR's SPR1:0 give clock/4, /16, /64, /128, SPSR's SPI2X
+ * halves that (ATmega2560 datasheet, SPCR/SPSR). */
+static void fix_spi_timing(avr_t *avr, avr_io_addr_t addr, uint8_t v, void *param) {
+    (void)addr; (void)v;
+    hil_t *h = param;
+    avr_spi_t *spi = h->spi;
+    avr_cycle_timer_t finish = NULL;
+    for (avr_cycle_timer_slot_p t = avr->cycle_timers.timer; t; t = t->next)
+        if (t->param == spi) finish = t->timer;
+    if (!finish) {
+        h->spi_untimed++;
+        return;
+    }
+    static const uint8_t div[4] = {4, 16, 64, 128};
+    avr_cycle_count_t sck = div[avr->data[spi->r_spcr] & 0x03];
+    if (avr->data[spi->r_spsr] & 0x01) sck /= 2; /* SPI2X */
+    avr_cycle_timer_cancel(avr, finish, spi);
+    avr_cycle_timer_register(avr, 8 * sck, finish, spi);
+    h->spi_retimed++;
+}
+
 static void no_sleep(avr_t *avr, avr_cycle_count_t how_long) { (void)avr; (void)how_long; }
 
 static hil_t the_hil; /* one MCU per process */
@@ -256,6 +287,13 @@ hil_t *hil_new(const char *elf_path, uint32_t freq_hz, char *err, size_t err_len
     avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_SPI_GETIRQ(0), SPI_IRQ_OUTPUT),
                             on_spi_out, h);
     h->spi_in = avr_io_getirq(avr, AVR_IOCTL_SPI_GETIRQ(0), SPI_IRQ_INPUT);
+    for (avr_io_t *io = avr->io_port; io; io = io->next)
+        if (io->kind && strcmp(io->kind, "spi") == 0) h->spi = (avr_spi_t *)io;
+    if (!h->spi) {
+        snprintf(err, err_len, "this libsimavr's atmega2560 has no SPI module");
+        return NULL;
+    }
+    avr_register_io_write(avr, h->spi->r_spdr, fix_spi_timing, h);
     for (int j = 0; j < 5; j++) h->adc_in[j] = avr_io_getirq(avr, AVR_IOCTL_ADC_GETIRQ, ADC_IRQ_ADC0 + j);
     avr_cycle_timer_register(avr, SAMPLE_CYCLES, sample_timer, h);
     return h;
@@ -341,10 +379,12 @@ uint8_t hil_read_data(const hil_t *h, uint32_t addr) {
     return addr <= h->avr->ramend ? h->avr->data[addr] : 0;
 }
 
-void hil_counts(const hil_t *h, uint32_t *tx_lost, uint32_t *ev_lost, uint32_t *spi_unselected) {
+void hil_counts(const hil_t *h, uint32_t *tx_lost, uint32_t *ev_lost, uint32_t *spi_unselected,
+                uint32_t *spi_untimed) {
     *tx_lost = h->tx_lost;
     *ev_lost = h->ev_lost;
     *spi_unselected = h->spi_unselected;
+    *spi_untimed = h->spi_untimed;
 }
 
 /* The board's RESET pulled low and released: what DTR does to a Mega when

@@ -12,6 +12,8 @@ mod elf;
 #[cfg_attr(not(simavr), allow(dead_code))]
 mod feed;
 #[cfg(simavr)]
+mod lockstep;
+#[cfg(simavr)]
 mod mcu;
 #[cfg(simavr)]
 mod port_open;

@@ -29,7 +29,13 @@ unsafe extern "C" {
     ) -> c_int;
     fn hil_read_data(h: *const HilT, addr: u32) -> u8;
     fn hil_external_reset(h: *mut HilT);
-    fn hil_counts(h: *const HilT, tx_lost: *mut u32, ev_lost: *mut u32, spi_unselected: *mut u32);
+    fn hil_counts(
+        h: *const HilT,
+        tx_lost: *mut u32,
+        ev_lost: *mut u32,
+        spi_unselected: *mut u32,
+        spi_untimed: *mut u32,
+    );
 }
 
 /// An output change: from `cycle` on, output i is high `high[i]` of every
@@ -141,11 +147,12 @@ impl Mcu {
     }
 
     /// (UART bytes lost by the harness, output samples lost, SPI transfers
-    /// with no single chip select): all should stay 0.
-    pub fn shim_counts(&self) -> (u32, u32, u32) {
-        let (mut a, mut b, mut c) = (0, 0, 0);
-        // SAFETY: three u32 we own.
-        unsafe { hil_counts(self.h, &mut a, &mut b, &mut c) };
-        (a, b, c)
+    /// with no single chip select, SPI bytes left at simavr's own 100 us):
+    /// all should stay 0.
+    pub fn shim_counts(&self) -> (u32, u32, u32, u32) {
+        let (mut a, mut b, mut c, mut d) = (0, 0, 0, 0);
+        // SAFETY: four u32 we own.
+        unsafe { hil_counts(self.h, &mut a, &mut b, &mut c, &mut d) };
+        (a, b, c, d)
     }
 }

@@ -9,9 +9,15 @@
 //! at the first slice end at or after that instant (never early, at most a
 //! slice late). Bytes read from the pty enter simavr's UART FIFO at the
 //! present cycle, and simavr clocks them into the MCU at the UART's baud.
-//! When the wall clock runs ahead of the MCU by more than SLIP_AFTER_NS the
-//! harness says so and re-anchors (slip_ns grows): the plant then has not
-//! evolved over the gap, so a run with slips is not a faithful one.
+//! A harness that falls behind the wall clock (descheduled: a VM's vCPU
+//! stolen by its host for a few ms is common on CI machines) runs slices
+//! back to back until it has caught up, at its 2-3x real-time speed: frames
+//! reach the host late meanwhile (the driver sees them as old, as they are),
+//! and the MCU's clock keeps its anchor, so nothing stays stale after. Only
+//! a lag beyond SLIP_AFTER_NS (a harness slower than real time, or a stall
+//! that long) makes it say so and re-anchor (slip_ns grows): the plant then
+//! has not evolved over the gap, the robot's clock has fallen behind the
+//! host's, and a run with slips is not a faithful one.
 
 use std::collections::VecDeque;
 use std::fs::OpenOptions;
@@ -31,18 +37,21 @@ use horton_sim::truth::{self, TruthRow};
 use crate::Cli;
 use crate::elf;
 use crate::feed::{RxLine, bend_mv, max31855_word};
+use crate::lockstep::Stepper;
 use crate::mcu::{DutyEvent, Mcu};
 use crate::port_open::PortOpens;
-use crate::pty::{Pty, Read};
+use crate::pty::{Pty, Read, Wait};
 
 const F_CPU_HZ: u32 = 16_000_000;
 const PTY_LINK: &str = "robot.pty";
-const SLIP_AFTER_NS: u64 = 20_000_000;
+const SLIP_AFTER_NS: u64 = 100_000_000;
 const REPORT_EVERY_NS: u64 = 5_000_000_000;
 const CHUNK_EVERY_NS: u64 = 50_000_000;
 /// Data-space addresses of UART0's baud registers (ATmega2560).
 const UBRR0_ADDR: u32 = 0xC4;
 const UCSR0A_ADDR: u32 = 0xC0;
+/// Timer 1's TOP (ICR1): every PWM timer has the same (firmware/src/pwm.c).
+const ICR1_ADDR: u32 = 0x86;
 
 type Failure = (u8, String);
 
@@ -298,7 +307,12 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
         )
     })?;
 
-    let boot_ns = monotonic_ns();
+    // On the lockstep clock the MCU boots when the run starts, at the epoch.
+    let mut stepper = Stepper::from_env().map_err(|e| (1, e))?;
+    let boot_ns = match stepper {
+        Some(_) => horton_lockstep::EPOCH_NS,
+        None => monotonic_ns(),
+    };
     let run_start_ns = std::env::var("HORTON_RUN_START_NS")
         .ok()
         .and_then(|s| s.parse().ok())
@@ -406,26 +420,37 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
     let mut target = 0u64;
     let mut rows: Vec<TruthRow> = Vec::new();
     let mut chunk = String::new();
-    let mut last_chunk_ns = boot_ns;
+    let wall_start_ns = monotonic_ns();
+    let mut last_chunk_ns = wall_start_ns;
     let mut out_bytes: Vec<(u8, u64)> = Vec::new();
     let mut out_due: VecDeque<(u8, u64)> = VecDeque::new();
     let mut in_queue: VecDeque<u8> = VecDeque::new();
     let mut rx_line = RxLine::new(ns_to_cycles(86_806));
     let mut host_decoder: Decoder<HostFrame> = Decoder::new();
-    let mut last_cmd_arrival: Option<u64> = None;
-    // Whether that command asked for any duty: a zero it did not ask for is
-    // the firmware's doing, however soon after it came.
-    let mut last_cmd_asked_duty = false;
+    // The latest valid commands: (MCU cycle their last byte arrives, whether
+    // they asked for a duty the PWM shows). A zero is judged against the one
+    // in force when it happened (bytes queued at a slice's end arrive in the
+    // next): one that asked for duty did not ask for the zero, so the
+    // firmware did it, however soon after it came.
+    let mut commands: VecDeque<(u64, bool)> = VecDeque::new();
     let mut link = LinkMonitor::default();
     let mut read_buf = [0u8; 1024];
     let mut scratch = Vec::new();
     let mut stats = FirmwareStats::default();
-    let mut last_report_ns = boot_ns;
+    let mut last_report_ns = wall_start_ns;
     let mut busy_ns = 0u64;
     let (mut slips, mut slipped_ns, mut max_lag_ns, mut late_slices) = (0u64, 0u64, 0u64, 0u64);
     let mut tx_written = 0u64;
     let mut tx_dropped = 0u64;
     let mut need_delimiter = false;
+
+    let stopped = || STOP_SIGNAL.load(Ordering::SeqCst) != 0;
+    if let Some(s) = stepper.as_mut()
+        && !s.start(&stopped)
+    {
+        println!("horton-hil: stopped before the lockstep run started");
+        return Ok(());
+    }
 
     let stop_reason = loop {
         match STOP_SIGNAL.load(Ordering::SeqCst) {
@@ -434,12 +459,23 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
             _ => break "SIGINT".to_string(),
         }
         let now0 = monotonic_ns();
-        if duration_ns.is_some_and(|d| now0 >= boot_ns + d) {
+        if duration_ns.is_some_and(|d| now0 >= wall_start_ns + d) {
             break "the end of --duration".to_string();
         }
 
-        // 1. The MCU runs the slice.
-        target += slice_cycles;
+        // 1. The MCU runs the slice: on the lockstep clock never past a
+        // participant's deadline or the run's end (at the end the time
+        // stands still until the launcher stops us).
+        let mut slice_end = target + slice_cycles;
+        if let Some(s) = stepper.as_ref() {
+            if s.ended() {
+                sleep_until_ns(monotonic_ns() + crate::lockstep::WAIT_SLICE_NS);
+                continue;
+            }
+            let limit = ns_to_cycles(s.limit_ns().saturating_sub(tl.mono_ns(0)));
+            slice_end = slice_end.min(limit.max(target + 1));
+        }
+        target = slice_end;
         let t0 = monotonic_ns();
         if !mcu.run_until(target) {
             return Err((
@@ -490,10 +526,12 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
             out_due.push_back((b, c + byte_cycles));
         }
 
-        // 5. Wait for the wall clock.
+        // 5. Wait for the wall clock; on the lockstep clock move it instead.
         let deadline = tl.mono_ns(slice_end_ns);
         let now = monotonic_ns();
-        if now > deadline {
+        if let Some(s) = stepper.as_mut() {
+            s.advance_to(deadline, &stopped);
+        } else if now > deadline {
             let lag = now - deadline;
             max_lag_ns = max_lag_ns.max(lag);
             if lag > 1_000_000 {
@@ -520,15 +558,8 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
         // opener sent arrives; what the old boot had not yet shifted out is
         // lost with it. Then bytes out to the pty, bytes in to the UART.
         if port_opens.as_ref().is_some_and(|w| w.take() > 0) {
-            mcu.external_reset();
-            mcu.take_uart(&mut out_bytes);
-            out_bytes.clear();
-            out_due.clear();
+            reset_on_open(&mut mcu, &mut out_bytes, &mut out_due, slice_end_ns);
             resets_on_open += 1;
-            println!(
-                "horton-hil: the port was opened: the board resets (DTR) at MCU t = {:.3} s",
-                slice_end_ns as f64 * 1e-9
-            );
         }
         scratch.clear();
         while let Some(&(b, due)) = out_due.front() {
@@ -545,14 +576,37 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
             }
             tx_faults.receive(&scratch, &mut line);
             let sent = pty.write(&line);
+            if let Some(s) = stepper.as_mut() {
+                s.on_tx(&line[..sent]);
+            }
             need_delimiter = sent < line.len();
             tx_written += sent as u64;
             tx_dropped += (line.len() - sent) as u64;
         }
-        while let Read::Bytes(n) = pty.read(&mut read_buf) {
-            let mut got = Vec::with_capacity(n + 8);
-            rx_faults.receive(&read_buf[..n], &mut got);
-            in_queue.extend(got);
+        // On the lockstep clock the MCU runs on only once the host has
+        // answered (the time stands still meanwhile).
+        loop {
+            while let Read::Bytes(n) = pty.read(&mut read_buf) {
+                if let Some(s) = stepper.as_mut() {
+                    s.on_rx(&read_buf[..n]);
+                }
+                let mut got = Vec::with_capacity(n + 8);
+                rx_faults.receive(&read_buf[..n], &mut got);
+                in_queue.extend(got);
+            }
+            let Some(wait_ns) = stepper.as_mut().and_then(|s| s.wait_for_host_ns()) else {
+                break;
+            };
+            if stopped() {
+                break;
+            }
+            if let Wait::HangUp = pty.wait(wait_ns, true) {
+                pty.wait(1_000_000, false);
+            }
+            if port_opens.as_ref().is_some_and(|w| w.take() > 0) {
+                reset_on_open(&mut mcu, &mut out_bytes, &mut out_due, slice_end_ns);
+                resets_on_open += 1;
+            }
         }
         while let Some(&b) = in_queue.front() {
             if !mcu.uart_ready() {
@@ -564,8 +618,15 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
             host_decoder.push(&[b]);
             while let Some(f) = host_decoder.next_frame() {
                 if let HostFrame::Command(c) = f {
-                    last_cmd_arrival = Some(arrives);
-                    last_cmd_asked_duty = c.duty_counts.iter().any(|&d| d > 0);
+                    // Counts the firmware floors to no PWM tick (below
+                    // 10000 / (ICR1 + 1)) ask for nothing.
+                    let top =
+                        u16::from_le_bytes(mcu.read(ICR1_ADDR, 2).try_into().expect("2 bytes"));
+                    let ticks = |d: u16| u64::from(d) * (u64::from(top) + 1) / 10_000;
+                    commands.push_back((arrives, c.duty_counts.iter().any(|&d| ticks(d) > 0)));
+                    if commands.len() > 64 {
+                        commands.pop_front();
+                    }
                 }
             }
         }
@@ -591,12 +652,14 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
                 }
             );
         }
-        // Outputs that went to zero though the last command asked for duty,
-        // or with no command arriving in the 5 ms before (a command is
-        // applied within ~2 ms under simavr, whose SPI is slow): the
-        // firmware's hold, horizon, caps or backstop did it.
-        if let (Some(z), Some(a)) = (pc.zeroed_at_cycle.take(), last_cmd_arrival)
-            && (last_cmd_asked_duty || z > a + ns_to_cycles(5_000_000))
+        // Outputs that went to zero though the command in force asked for
+        // duty, or more than 5 ms after it arrived (a command is applied
+        // within ~0.2 ms of its last byte): the firmware's hold, horizon,
+        // caps or backstop did it.
+        let in_force = |z: u64| commands.iter().rev().find(|&&(a, _)| a <= z).copied();
+        if let Some(z) = pc.zeroed_at_cycle.take()
+            && let Some((a, asked_duty)) = in_force(z)
+            && (asked_duty || z > a + ns_to_cycles(5_000_000))
         {
             println!(
                 "horton-hil: outputs zeroed by the firmware {:.3} ms (MCU clock) after the last valid \
@@ -613,7 +676,8 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
             }
             stats = s;
         }
-        match link.update(now, host_decoder.stats().frames_ok) {
+        let link_now = stepper.as_ref().map_or(now, Stepper::now_ns);
+        match link.update(link_now, host_decoder.stats().frames_ok) {
             Some(LinkChange::Connected) => println!("horton-hil: driver connected"),
             Some(LinkChange::Lost) => {
                 println!("horton-hil: link lost (no valid frame from the host for 500 ms)");
@@ -648,19 +712,40 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
     }
     pty.remove_link();
     let mcu_ns = cycles_to_ns(mcu.cycle());
-    let (lost_tx, lost_ev, spi_odd) = mcu.shim_counts();
+    let (lost_tx, lost_ev, spi_odd, spi_untimed) = mcu.shim_counts();
     println!(
         "horton-hil: stopped on {stop_reason}: MCU ran {:.3} s in {:.3} s of CPU ({:.1}x real time); \
          max lag behind the wall clock {:.2} ms, {late_slices} slices over 1 ms late, {slips} slips; \
          {tx_written} bytes to the host ({tx_dropped} dropped), {resets_on_open} resets on port open, harness losses: uart {lost_tx}, \
-         output samples {lost_ev}, spi {spi_odd}",
+         output samples {lost_ev}, spi {spi_odd}, spi bytes at simavr's 100 us {spi_untimed}",
         mcu_ns as f64 * 1e-9,
         busy_ns as f64 * 1e-9,
         mcu_ns as f64 / busy_ns.max(1) as f64,
         max_lag_ns as f64 * 1e-6,
     );
     println!("horton-hil: {}", stats.line());
+    if let Some(s) = &stepper {
+        println!("horton-hil: {}", s.summary());
+    }
     Ok(())
+}
+
+/// The board's reset when a host opens the port (DTR): what the old boot
+/// had not yet shifted out is lost with it.
+fn reset_on_open(
+    mcu: &mut Mcu,
+    out_bytes: &mut Vec<(u8, u64)>,
+    out_due: &mut VecDeque<(u8, u64)>,
+    at_ns: u64,
+) {
+    mcu.external_reset();
+    mcu.take_uart(out_bytes);
+    out_bytes.clear();
+    out_due.clear();
+    println!(
+        "horton-hil: the port was opened: the board resets (DTR) at MCU t = {:.3} s",
+        at_ns as f64 * 1e-9
+    );
 }
 
 type Writer = (

@@ -11,16 +11,18 @@ use horton_config::Config;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-/// Lockstep needs horton-sim: it is the process that moves the clock.
+/// Lockstep needs a simulated robot to move the clock: horton-sim
+/// (`robot.port = "sim"`) or horton-hil, the firmware under simavr
+/// (`"simavr"`), whose MCU clock is then the run's.
 pub fn check(config: &Config, config_path: &Path, port: Option<&str>) -> Result<(), String> {
     if let Some(port) = port {
         return Err(format!(
-            "--lockstep runs only against the simulator (robot.port = \"sim\"); --port {port} names a real robot"
+            "--lockstep runs only against a simulated robot (robot.port = \"sim\" or \"simavr\"); --port {port} names a real robot"
         ));
     }
-    if config.robot.port != "sim" {
+    if !matches!(config.robot.port.as_str(), "sim" | "simavr") {
         return Err(format!(
-            "--lockstep runs only against the simulator: {} has robot.port = \"{}\", not \"sim\"",
+            "--lockstep runs only against a simulated robot: {} has robot.port = \"{}\", not \"sim\" or \"simavr\"",
             config_path.display(),
             config.robot.port
         ));

@@ -1,0 +1,222 @@
+//! horton-hil on the lockstep clock (`horton up --lockstep` with
+//! `robot.port = "simavr"`, docs/ARCHITECTURE.md section 11): the MCU's
+//! clock is the run's virtual clock. The harness moves it slice by slice as
+//! the MCU runs, never past a participant's deadline it has not served, and
+//! while a sensor frame that reached the host awaits its command it waits
+//! (wall time) for the command before the MCU runs on. So a run takes as
+//! long as its computation, on any machine: a harness that the machine
+//! cannot run in real time (a slow or oversubscribed CI machine) still
+//! shows what the firmware and the stack do together, with every byte's
+//! wire time on the MCU's own UART. What only real time shows (the host's
+//! own latency, a harness falling behind) stays with the real-time runs.
+//!
+//! The same rules as horton-sim's (services/horton-sim/src/stepped.rs), the
+//! same graces: a stalled service costs at most 1 s of wall time per frame,
+//! counted and said.
+
+use horton_lockstep::{CLOCK_ENV, Clock, EPOCH_NS, NO_LIMIT, real_monotonic_ns};
+use horton_sim::lockstep::Answers;
+use std::path::PathBuf;
+
+/// How long (wall time) the stack may take to answer a sensor frame.
+const ANSWER_GRACE_NS: u64 = 1_000_000_000;
+/// How long the driver may take to send its first frame once the run started.
+const FIRST_FRAME_GRACE_NS: u64 = 10_000_000_000;
+/// How long a participant (the trajectory player) may take to serve a deadline.
+const PARTICIPANT_GRACE_NS: u64 = 1_000_000_000;
+/// How long the processes may take to become ready before the run starts anyway.
+const READY_GRACE_NS: u64 = 30_000_000_000;
+/// The longest a wait sleeps before it looks at signals again.
+pub const WAIT_SLICE_NS: u64 = 20_000_000;
+
+pub struct Stepper {
+    clock: Clock,
+    answers: Answers,
+    /// No frame from the host yet: its hello request starts the exchange.
+    first_pending: bool,
+    awaiting_since: Option<u64>,
+    given_up_due: Option<u64>,
+    late_answers: u64,
+    late_participants: u64,
+    answer_wait_ns: u64,
+    steps: u64,
+    wall_start_ns: u64,
+}
+
+impl Stepper {
+    /// The run's clock when the launcher gave one (`$HORTON_LOCKSTEP_CLOCK`).
+    pub fn from_env() -> Result<Option<Stepper>, String> {
+        let Some(path) = std::env::var_os(CLOCK_ENV).filter(|p| !p.is_empty()) else {
+            return Ok(None);
+        };
+        let path = PathBuf::from(path);
+        let clock = Clock::open(&path)
+            .map_err(|e| format!("cannot open the lockstep clock {}: {e}", path.display()))?;
+        Ok(Some(Stepper {
+            clock,
+            answers: Answers::new(),
+            first_pending: true,
+            awaiting_since: None,
+            given_up_due: None,
+            late_answers: 0,
+            late_participants: 0,
+            answer_wait_ns: 0,
+            steps: 0,
+            wall_start_ns: real_monotonic_ns(),
+        }))
+    }
+
+    /// Waits until every expected participant is ready (or the grace ran
+    /// out), then starts the run: the clock at the epoch, where the MCU
+    /// boots. False when stopped first.
+    pub fn start(&mut self, stopped: &dyn Fn() -> bool) -> bool {
+        let since = real_monotonic_ns();
+        loop {
+            if stopped() {
+                return false;
+            }
+            let missing = self.clock.not_ready();
+            if missing.is_empty() {
+                break;
+            }
+            if real_monotonic_ns() - since >= READY_GRACE_NS {
+                let names: Vec<_> = missing.iter().map(|s| s.name()).collect();
+                eprintln!(
+                    "horton-hil: lockstep: {} not ready after {} s; starting the run anyway",
+                    names.join(", "),
+                    READY_GRACE_NS / 1_000_000_000
+                );
+                break;
+            }
+            let seen = self.clock.ack();
+            if self.clock.not_ready().len() == missing.len() {
+                self.clock.wait_ack(seen, WAIT_SLICE_NS);
+            }
+        }
+        self.clock.set_now(EPOCH_NS);
+        self.wall_start_ns = real_monotonic_ns();
+        println!(
+            "horton-hil: lockstep: the run starts, the MCU boots at simulated time 0 ({EPOCH_NS} ns); {}",
+            match self.clock.until_ns() {
+                NO_LIMIT => "no end".to_string(),
+                u => format!("ends at {:.3} s", (u - EPOCH_NS) as f64 * 1e-9),
+            }
+        );
+        true
+    }
+
+    pub fn now_ns(&self) -> u64 {
+        self.clock.now_ns()
+    }
+
+    /// The run's end (`--duration`) is reached: the time stands still.
+    pub fn ended(&self) -> bool {
+        self.clock.now_ns() >= self.clock.until_ns()
+    }
+
+    /// How far the next slice may run: a participant's next deadline, or the
+    /// run's end.
+    pub fn limit_ns(&self) -> u64 {
+        self.participant_due().min(self.clock.until_ns())
+    }
+
+    /// Moves the clock to `t_ns` (the slice's end); returns once every
+    /// participant due by then has served it (or the grace ran out).
+    pub fn advance_to(&mut self, t_ns: u64, stopped: &dyn Fn() -> bool) {
+        let t = t_ns.max(self.clock.now_ns());
+        self.clock.set_now(t);
+        self.steps += 1;
+        let since = real_monotonic_ns();
+        loop {
+            let seen = self.clock.ack();
+            let due = self.participant_due();
+            if due > t || stopped() {
+                return;
+            }
+            if real_monotonic_ns() - since >= PARTICIPANT_GRACE_NS {
+                self.late_participants += 1;
+                self.given_up_due = Some(due);
+                eprintln!(
+                    "horton-hil: lockstep: a participant (the trajectory player) has not served its \
+                     deadline at simulated {:.3} s within {:.1} s of wall time; moving on without it",
+                    (due - EPOCH_NS) as f64 * 1e-9,
+                    PARTICIPANT_GRACE_NS as f64 * 1e-9
+                );
+                return;
+            }
+            self.clock.wait_ack(seen, WAIT_SLICE_NS);
+        }
+    }
+
+    /// Bytes that reached the host.
+    pub fn on_tx(&mut self, bytes: &[u8]) {
+        self.answers.on_tx(bytes);
+    }
+
+    /// Bytes the host wrote.
+    pub fn on_rx(&mut self, bytes: &[u8]) {
+        self.answers.on_rx(bytes);
+        self.first_pending &= self.answers.host_frames() == 0;
+    }
+
+    /// How long to wait for the host before the MCU may run on (`None`: it
+    /// may now). After the grace it gives up on the answer, and says so.
+    pub fn wait_for_host_ns(&mut self) -> Option<u64> {
+        if !(self.first_pending || self.answers.awaiting()) {
+            if let Some(since) = self.awaiting_since.take() {
+                self.answer_wait_ns += real_monotonic_ns() - since;
+            }
+            return None;
+        }
+        let since = *self.awaiting_since.get_or_insert_with(real_monotonic_ns);
+        let waited = real_monotonic_ns() - since;
+        let grace = if self.first_pending {
+            FIRST_FRAME_GRACE_NS
+        } else {
+            ANSWER_GRACE_NS
+        };
+        if waited < grace {
+            return Some((grace - waited).min(WAIT_SLICE_NS));
+        }
+        self.late_answers += 1;
+        eprintln!(
+            "horton-hil: lockstep: no {} within {:.1} s of wall time at simulated {:.3} s; \
+             the MCU runs on without it (a stalled or stopped service)",
+            if self.first_pending {
+                "frame from the driver"
+            } else {
+                "command answering the last sensor frame"
+            },
+            grace as f64 * 1e-9,
+            (self.clock.now_ns().saturating_sub(EPOCH_NS)) as f64 * 1e-9
+        );
+        self.first_pending = false;
+        self.answers.give_up();
+        self.answer_wait_ns += waited;
+        self.awaiting_since = None;
+        None
+    }
+
+    /// What the run cost, for the exit line.
+    pub fn summary(&self) -> String {
+        format!(
+            "lockstep: {:.3} s simulated in {:.3} s of wall time, {} clock steps, {:.3} s waiting \
+             for answers, {} answers late, {} participant deadlines late",
+            self.clock.now_ns().saturating_sub(EPOCH_NS) as f64 * 1e-9,
+            (real_monotonic_ns() - self.wall_start_ns) as f64 * 1e-9,
+            self.steps,
+            self.answer_wait_ns as f64 * 1e-9,
+            self.late_answers,
+            self.late_participants
+        )
+    }
+
+    /// The earliest deadline of a participant, leaving out one given up on
+    /// (until it reports again).
+    fn participant_due(&self) -> u64 {
+        match self.clock.earliest_due_ns() {
+            d if Some(d) == self.given_up_due => NO_LIMIT,
+            d => d,
+        }
+    }
+}
