@@ -238,10 +238,6 @@ static void sample_and_send(void) {
         }
     }
     horton_stats.backstop_trips = backstop.trips;
-    /* Once a pass, not per wake-up (the loop wakes for every UART byte). */
-    horton_stats.hold_expiries = tick_hold_expiries();
-    horton_stats.bound_expiries = tick_bound_expiries();
-    horton_stats.rx_overruns = uart_rx_overruns();
     backstop_led();
     send(HORTON_SENSOR, &s, sizeof s);
     horton_stats.sensor_frames++;
@@ -301,6 +297,11 @@ int main(void) {
         if (now != petted_ms) {
             wdt_reset();
             petted_ms = now;
+            /* The interrupts' counts, once a ms too, not per wake-up (the
+             * loop wakes for every UART byte). */
+            horton_stats.hold_expiries = tick_hold_expiries();
+            horton_stats.bound_expiries = tick_bound_expiries();
+            horton_stats.rx_overruns = uart_rx_overruns();
         }
         if ((int32_t)(now - next_ms) >= 0) {
             if ((int32_t)(now - next_ms) >= PERIOD_MS) { /* fell behind: skip, no burst */

@@ -2,7 +2,7 @@
 
 #include <avr/io.h>
 
-_Static_assert(PWM_PERIOD % 400u == 0 && PWM_PERIOD / 400u * 10000u <= 65535u,
+_Static_assert(PWM_PERIOD % 400u == 0 && PWM_PERIOD / 400ul * 10000ul <= 65535ul,
                "pwm_set's 16-bit counts * PWM_PERIOD / 10000");
 
 /* One output: its compare register, control register and COMnx1 bit, port. */
@@ -50,19 +50,29 @@ void pwm_init(void) {
 }
 
 void pwm_set(const uint16_t d[10]) {
+    uint16_t high[10];
     uint8_t any = 0;
     for (uint8_t i = 0; i < 10; i++) {
         uint16_t counts = d[i] > 10000u ? 10000u : d[i];
         /* counts * PWM_PERIOD / 10000 = counts * 4 / 25, floored; 16-bit
          * (<= 40000): a 32-bit divide per output per command was avoidable. */
-        uint16_t high = (uint16_t)(counts * (uint16_t)(PWM_PERIOD / 400u)) / 25u;
-        *OUT[i].ocr = high ? high - 1 : 0;
-        if (high == 0) {
+        high[i] = (uint16_t)(counts * (uint16_t)(PWM_PERIOD / 400u)) / 25u;
+        if (high[i]) any = 1;
+    }
+    /* Outputs on first, then off: a change from some outputs to others never
+     * passes through all of them off (an instant a sampler of the pins, or
+     * horton-hil's, would take for a zero). */
+    for (uint8_t i = 0; i < 10; i++) {
+        if (high[i]) {
+            *OUT[i].ocr = high[i] - 1;
+            *OUT[i].tccra |= (uint8_t)(1u << OUT[i].com_bit);
+        }
+    }
+    for (uint8_t i = 0; i < 10; i++) {
+        if (!high[i]) {
             *OUT[i].tccra &= (uint8_t)~(1u << OUT[i].com_bit);
             *OUT[i].port &= (uint8_t)~(1u << OUT[i].pin);
-        } else {
-            *OUT[i].tccra |= (uint8_t)(1u << OUT[i].com_bit);
-            any = 1;
+            *OUT[i].ocr = 0;
         }
     }
     /* The L LED (D13, PB7): on while any output is driven. */

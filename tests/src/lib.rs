@@ -406,6 +406,28 @@ pub fn zero_and_resume(rows: &[TruthRow], t_ns: u64) -> (u64, Option<u64>) {
     (zero.mono_ns - t_ns, resume)
 }
 
+/// How long after `t_ns` the robot went to zero for good: the first row
+/// after `t_ns` from which every row up to `until_ns` is at zero duty (None
+/// if it was still driven at `until_ns`). Not the first zero row: under a
+/// loaded machine a stale sample is answered with zeros for a period, and
+/// a command still on the wire drives the robot again after it.
+pub fn zero_for_good_after(rows: &[TruthRow], t_ns: u64, until_ns: u64) -> Option<u64> {
+    assert!(
+        driven_before(rows, t_ns),
+        "the robot must be driven in the 100 ms before the fault, or the test proves nothing"
+    );
+    let window: Vec<&TruthRow> = rows
+        .iter()
+        .filter(|r| r.mono_ns > t_ns && r.mono_ns <= until_ns)
+        .collect();
+    let last_driven = window.iter().rposition(|r| !all_zero(r));
+    let first_zero = match last_driven {
+        Some(i) => window.get(i + 1)?,
+        None => window.first()?,
+    };
+    Some(first_zero.mono_ns - t_ns)
+}
+
 /// CPU time (user + system) of `pid` so far, and how long it has run, in s
 /// (from /proc; None once it is gone).
 pub fn cpu_and_age_s(pid: u32) -> Option<(f64, f64)> {

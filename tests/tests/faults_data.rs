@@ -331,10 +331,17 @@ fn sensor_faults_zero_and_flag_only_their_wire() {
                 SMA_NAMES[wire]
             );
         }
+        // Back as soon as the readings are good again; a wire the trust
+        // monitor also distrusted (its readings left the envelope, which
+        // depends on where in the window the stuck value sat) comes back
+        // after TRUST_AGAIN_AFTER_S of agreeing readings (1 s): a fresh-clone
+        // run here measured 1048 ms after the frozen window, another 12 ms.
+        // Allow that second and a tenth more.
         let again_ms = again_ms.unwrap_or(f64::INFINITY);
+        let allowed_ms = (horton_safety::TRUST_AGAIN_AFTER_S + 0.1) * 1e3;
         assert!(
-            again_ms < 1000.0,
-            "{}: S1- not driven again within 1 s of the window's end",
+            again_ms < allowed_ms,
+            "{}: S1- not driven again within {allowed_ms:.0} ms of the window's end",
             w.kind
         );
     }

@@ -785,9 +785,12 @@ fn launcher_sigkill_leaves_no_service_running_and_the_robot_zeroes() {
         "the robot's truth a second past the kill",
     );
     let rows = truth::read(&robot_dir.join(truth::FILE_NAME)).expect("the robot's truth");
-    let (zero_ns, _) = zero_and_resume(&rows, t_kill);
+    let end = rows.last().unwrap().mono_ns;
+    // At zero for good: nothing drove it afterwards, to the end of the truth.
+    let zero_ns = zero_for_good_after(&rows, t_kill, end)
+        .expect("the robot was still driven at the end of its truth");
     println!(
-        "launcher SIGKILL: no service left after {all_gone_ms:.0} ms; robot at zero after {:.1} ms",
+        "launcher SIGKILL: no service left after {all_gone_ms:.0} ms; robot at zero for good after {:.1} ms",
         ms(zero_ns)
     );
     assert!(
@@ -797,8 +800,8 @@ fn launcher_sigkill_leaves_no_service_running_and_the_robot_zeroes() {
         ms(zero_ns),
         ms(scenario.hold_deadline_ns())
     );
-    // And nothing drove it afterwards.
-    let end = rows.last().unwrap().mono_ns;
+    // And the truth covers that span (a robot that stopped writing it would
+    // show nothing driven).
     assert_zero_between(
         &rows,
         &scenario,

@@ -113,9 +113,12 @@ fn default_scenario_against_the_firmware_is_safe_and_settles() {
         .rev()
         .find(|l| l.contains("firmware: boots"))
         .unwrap_or_else(|| panic!("no firmware counters:\n{hil}"));
+    // The boot that ran was the port's reset (EXTRF); whether the boot
+    // before it got as far as counting itself depends on where in its
+    // start-up the open came.
     assert!(
-        counters.contains("boots 1 (reset cause 0x02)"),
-        "one boot, from the external reset (EXTRF) of the port's opening: {counters}"
+        counters.contains("(reset cause 0x02)"),
+        "the last boot was not the external reset of the port's opening: {counters}"
     );
     // Every sensor frame answered in time, none waited on.
     let summary = hil
@@ -212,8 +215,10 @@ fn driver_sigkill_the_firmwares_hold_zeroes_every_output() {
         "zeroed before the hold lapsed: {held_ms:.3} ms"
     );
     // On the ground truth (wall clock) too: zero within the last command's
-    // wire time + the hold + a slice + the 20 ms the harness may lag the
-    // wall clock before it re-anchors (the strict figure is the MCU's above).
+    // wire time + the hold + a slice, and 20 ms for the harness's pacing: a
+    // command enters the MCU at the slice where the harness read it, and
+    // a harness catching up after a stall maps that slice to the wall
+    // clock as it should have run (the strict figure is the MCU's above).
     wait_until(Duration::from_secs(5), "ground truth past the kill", || {
         last_truth(&log_dir).is_some_and(|r| r.mono_ns > t_kill + 200_000_000)
     });

@@ -298,26 +298,24 @@ fn a_driver_stopped_with_sigterm_sends_a_zero_frame_and_restart_never_keeps_it_s
     let until = t_term + hold_ns + 500 * MS;
     let rows = truth_until(&up, until);
     assert!(driven_before(&rows, t_term), "driven before the SIGTERM");
-    let zero = rows
-        .iter()
-        .find(|r| r.mono_ns > t_term && all_zero(r))
-        .expect("never at zero after the driver stopped");
+    // At zero for good from the driver's last frame on: with the robot's
+    // hold at 2 s, only a final zero frame gets it there this soon, and
+    // nothing may drive it again before `until`.
+    let zero_ns = zero_for_good_after(&rows, t_term, until)
+        .expect("still driven 0.5 s past the robot's hold after the driver stopped");
+    let zero_mono = t_term + zero_ns;
     println!(
-        "driver SIGTERM: gone {:.1} ms after the signal, robot at zero {:.1} ms after it was gone (hold_s {} s)",
+        "driver SIGTERM: gone {:.1} ms after the signal, robot at zero for good {:.1} ms after it was gone (hold_s {} s)",
         ms(t_gone - t_term),
-        (zero.mono_ns as f64 - t_gone as f64) / 1e6,
+        (zero_mono as f64 - t_gone as f64) / 1e6,
         config.supervisor.hold_s
     );
     assert!(
-        zero.mono_ns <= t_gone + 10 * MS,
-        "the robot reached zero {:.1} ms after the driver was gone: no final zero frame",
-        (zero.mono_ns as f64 - t_gone as f64) / 1e6
+        zero_mono <= t_gone + 10 * MS,
+        "the robot reached zero for good {:.1} ms after the driver was gone: no final zero frame, \
+         or driven again after it",
+        (zero_mono as f64 - t_gone as f64) / 1e6
     );
-    let driven_after = rows
-        .iter()
-        .filter(|r| r.mono_ns >= zero.mono_ns && r.mono_ns <= until && !all_zero(r))
-        .count();
-    assert_eq!(driven_after, 0, "driven again after the zero frame");
     // `never`: not restarted, and not a failure.
     let (pid_now, restarts, state) = service_status(&ns, "driver").unwrap();
     assert_eq!((pid_now, restarts, state.as_str()), (None, 0, "stopped"));

@@ -68,8 +68,17 @@ impl Stepper {
 
     /// Waits until every expected participant is ready (or the grace ran
     /// out), then starts the run: the clock at the epoch, where the MCU
-    /// boots. False when stopped first.
+    /// boots. A harness the launcher restarted finds the run going: the MCU
+    /// boots at the clock's present time. False when stopped first.
     pub fn start(&mut self, stopped: &dyn Fn() -> bool) -> bool {
+        if self.clock.started() {
+            self.first_pending = false;
+            println!(
+                "horton-hil: lockstep: the run is going; the MCU boots at simulated {:.3} s",
+                self.clock.now_ns().saturating_sub(EPOCH_NS) as f64 * 1e-9
+            );
+            return true;
+        }
         let since = real_monotonic_ns();
         loop {
             if stopped() {
@@ -146,6 +155,12 @@ impl Stepper {
             }
             self.clock.wait_ack(seen, WAIT_SLICE_NS);
         }
+    }
+
+    /// The board reset (a host opened the port): the exchange starts over
+    /// with the next hello; nothing sent before it awaits an answer.
+    pub fn on_board_reset(&mut self) {
+        self.answers = Answers::new();
     }
 
     /// Bytes that reached the host.

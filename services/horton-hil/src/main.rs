@@ -1,6 +1,7 @@
 //! `horton-hil`: firmware in the loop. The real firmware (firmware/horton.elf,
 //! unmodified) runs on a simulated ATmega2560 (libsimavr), paced to the wall
-//! clock; its UART0 is a pseudo-terminal at `<log-dir>/robot.pty` that the
+//! clock (or, in a lockstep run, moving the run's clock: src/lockstep.rs);
+//! its UART0 is a pseudo-terminal at `<log-dir>/robot.pty` that the
 //! driver opens as it would the Mega's /dev/ttyACM0; its ten PWM outputs,
 //! read back from the timers, heat the same true plant as horton-sim's
 //! (horton-plant, `[[sma]]` and `[sim]` of the config), whose readings feed
@@ -20,7 +21,7 @@ mod port_open;
 #[cfg(simavr)]
 // The robot's end of the link, the same pseudo-terminal as horton-sim's
 // (that module belongs to the simulator's binary, so it is included here by
-// path rather than copied); the harness does not use its poll-based wait.
+// path rather than copied); only a lockstep run uses its poll-based wait.
 #[allow(dead_code)]
 #[path = "../../horton-sim/src/shell/pty.rs"]
 mod pty;
@@ -51,10 +52,11 @@ pub struct Cli {
     /// the current directory or beside the workspace of this binary]
     #[arg(long, value_name = "FILE")]
     elf: Option<PathBuf>,
-    /// Stop cleanly after this many seconds
+    /// Stop cleanly after this many seconds of wall time
     #[arg(long, value_name = "SECS")]
     duration: Option<f64>,
-    /// The MCU runs this many microseconds ahead, then waits for the wall clock
+    /// The MCU runs this many microseconds ahead, then waits for the wall
+    /// clock (in a lockstep run: then moves the run's clock)
     #[arg(long, value_name = "US", default_value_t = 500)]
     slice_us: u32,
     /// Do not reset the MCU when another process opens the port (a Mega

@@ -445,11 +445,13 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
     let mut need_delimiter = false;
 
     let stopped = || STOP_SIGNAL.load(Ordering::SeqCst) != 0;
-    if let Some(s) = stepper.as_mut()
-        && !s.start(&stopped)
-    {
-        println!("horton-hil: stopped before the lockstep run started");
-        return Ok(());
+    if let Some(s) = stepper.as_mut() {
+        if !s.start(&stopped) {
+            println!("horton-hil: stopped before the lockstep run started");
+            return Ok(());
+        }
+        // The epoch, or where a restarted harness finds the run's clock.
+        tl.boot_ns = s.now_ns();
     }
 
     let stop_reason = loop {
@@ -469,7 +471,10 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
         let mut slice_end = target + slice_cycles;
         if let Some(s) = stepper.as_ref() {
             if s.ended() {
-                sleep_until_ns(monotonic_ns() + crate::lockstep::WAIT_SLICE_NS);
+                // The time stands still; what the host still writes is read
+                // (and dropped), so that it never blocks on a full pty.
+                while let Read::Bytes(_) = pty.read(&mut read_buf) {}
+                pty.wait(crate::lockstep::WAIT_SLICE_NS, false);
                 continue;
             }
             let limit = ns_to_cycles(s.limit_ns().saturating_sub(tl.mono_ns(0)));
@@ -560,6 +565,9 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
         if port_opens.as_ref().is_some_and(|w| w.take() > 0) {
             reset_on_open(&mut mcu, &mut out_bytes, &mut out_due, slice_end_ns);
             resets_on_open += 1;
+            if let Some(s) = stepper.as_mut() {
+                s.on_board_reset();
+            }
         }
         scratch.clear();
         while let Some(&(b, due)) = out_due.front() {
@@ -606,6 +614,9 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
             if port_opens.as_ref().is_some_and(|w| w.take() > 0) {
                 reset_on_open(&mut mcu, &mut out_bytes, &mut out_due, slice_end_ns);
                 resets_on_open += 1;
+                if let Some(s) = stepper.as_mut() {
+                    s.on_board_reset();
+                }
             }
         }
         while let Some(&b) = in_queue.front() {
