@@ -22,7 +22,7 @@ mod scenario;
 
 pub use config_edit::replace_once;
 pub use drive::*;
-pub use hil::{OUTPUTS_ZEROED, zeroed_after_ms};
+pub use hil::{OUTPUTS_ZEROED, counter, last_counters, zeroed_after_ms};
 pub use judge::*;
 pub use python::*;
 pub use recording::LogData;

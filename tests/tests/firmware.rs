@@ -108,11 +108,7 @@ fn default_scenario_against_the_firmware_is_safe_and_settles() {
             .any(|l| l.contains("the firmware rebooted") && !l.contains("the port was opened")),
         "the firmware reset during the run:\n{hil}"
     );
-    let counters = hil
-        .lines()
-        .rev()
-        .find(|l| l.contains("firmware: boots"))
-        .unwrap_or_else(|| panic!("no firmware counters:\n{hil}"));
+    let counters = last_counters(&hil);
     // The boot that ran was the port's reset (EXTRF); whether the boot
     // before it got as far as counting itself depends on where in its
     // start-up the open came.
@@ -234,23 +230,6 @@ fn driver_sigkill_the_firmwares_hold_zeroes_every_output() {
     println!("{}", describe(&output));
 }
 
-/// The number after `key ` in the firmware's last counters line.
-fn counter(log: &str, key: &str) -> u64 {
-    let line = log
-        .lines()
-        .rev()
-        .find(|l| l.contains("firmware: boots"))
-        .unwrap_or_else(|| panic!("no firmware counters in:\n{log}"));
-    line.split(&format!("{key} "))
-        .nth(1)
-        .and_then(|s| s.split([',', ';', ' ']).next())
-        .and_then(|s| s.parse().ok())
-        .unwrap_or_else(|| panic!("no '{key}' in: {line}"))
-}
-
-/// On the lockstep clock (see the default scenario above): what is counted
-/// and what gets through depends on the codec, not on how fast this machine
-/// runs simavr.
 #[test]
 fn garbage_and_bit_flips_on_the_uart_are_counted_and_the_stack_carries_on() {
     let _serial = serial();

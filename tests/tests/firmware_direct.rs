@@ -224,21 +224,6 @@ impl Hil {
     }
 }
 
-/// The firmware's counter `key` in horton-hil's last stats line.
-fn counter(log: &str, key: &str) -> u64 {
-    let line = log
-        .lines()
-        .rev()
-        .find(|l| l.contains(key))
-        .unwrap_or_else(|| panic!("no `{key}` in the log:\n{log}"));
-    let rest = &line[line.find(key).unwrap() + key.len()..];
-    rest.trim_start()
-        .split(|c: char| !c.is_ascii_digit())
-        .next()
-        .and_then(|n| n.parse().ok())
-        .unwrap_or_else(|| panic!("no number after `{key}` in {line}"))
-}
-
 /// What a full-duty fixture saw: horton-hil's log, the ground truth, and
 /// when (CLOCK_MONOTONIC) the model frame went out, if one did.
 struct FullDutyRun {

@@ -275,6 +275,58 @@ impl Clock {
     pub fn wait_ack(&self, seen: u32, max_wall_ns: u64) {
         futex_wait(self.u32_at(OFF_ACK), seen, max_wall_ns);
     }
+
+    /// The time mover's wait before the run: until every expected
+    /// participant is ready, `stopped()` says stop, or `grace_ns` of wall
+    /// time has passed; it looks at `stopped` at least every `slice_ns`.
+    pub fn wait_ready(
+        &self,
+        grace_ns: u64,
+        slice_ns: u64,
+        stopped: &dyn Fn() -> bool,
+    ) -> Readiness {
+        let since = real_monotonic_ns();
+        loop {
+            if stopped() {
+                return Readiness::Stopped;
+            }
+            let missing = self.not_ready();
+            if missing.is_empty() {
+                return Readiness::Ready;
+            }
+            if real_monotonic_ns() - since >= grace_ns {
+                return Readiness::TimedOut(missing);
+            }
+            let seen = self.ack();
+            if self.not_ready().len() == missing.len() {
+                self.wait_ack(seen, slice_ns);
+            }
+        }
+    }
+}
+
+/// How [`Clock::wait_ready`] ended.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Readiness {
+    Ready,
+    Stopped,
+    /// The grace ran out; these were still not ready.
+    TimedOut(Vec<Slot>),
+}
+
+impl Readiness {
+    /// What the time mover `who` says when the grace of `grace_ns` ran out.
+    pub fn late_warning(&self, who: &str, grace_ns: u64) -> Option<String> {
+        let Readiness::TimedOut(missing) = self else {
+            return None;
+        };
+        let names: Vec<_> = missing.iter().map(|s| s.name()).collect();
+        Some(format!(
+            "{who}: lockstep: {} not ready after {} s; starting the run anyway",
+            names.join(", "),
+            grace_ns / 1_000_000_000
+        ))
+    }
 }
 
 fn futex_wait(word: &AtomicU32, seen: u32, timeout_ns: u64) {

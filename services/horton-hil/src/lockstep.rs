@@ -14,7 +14,7 @@
 //! same graces: a stalled service costs at most 1 s of wall time per frame,
 //! counted and said.
 
-use horton_lockstep::{CLOCK_ENV, Clock, EPOCH_NS, NO_LIMIT, real_monotonic_ns};
+use horton_lockstep::{CLOCK_ENV, Clock, EPOCH_NS, NO_LIMIT, Readiness, real_monotonic_ns};
 use horton_sim::lockstep::Answers;
 use std::path::PathBuf;
 
@@ -79,28 +79,14 @@ impl Stepper {
             );
             return true;
         }
-        let since = real_monotonic_ns();
-        loop {
-            if stopped() {
-                return false;
-            }
-            let missing = self.clock.not_ready();
-            if missing.is_empty() {
-                break;
-            }
-            if real_monotonic_ns() - since >= READY_GRACE_NS {
-                let names: Vec<_> = missing.iter().map(|s| s.name()).collect();
-                eprintln!(
-                    "horton-hil: lockstep: {} not ready after {} s; starting the run anyway",
-                    names.join(", "),
-                    READY_GRACE_NS / 1_000_000_000
-                );
-                break;
-            }
-            let seen = self.clock.ack();
-            if self.clock.not_ready().len() == missing.len() {
-                self.clock.wait_ack(seen, WAIT_SLICE_NS);
-            }
+        let ready = self
+            .clock
+            .wait_ready(READY_GRACE_NS, WAIT_SLICE_NS, stopped);
+        if ready == Readiness::Stopped {
+            return false;
+        }
+        if let Some(warning) = ready.late_warning("horton-hil", READY_GRACE_NS) {
+            eprintln!("{warning}");
         }
         self.clock.set_now(EPOCH_NS);
         self.wall_start_ns = real_monotonic_ns();

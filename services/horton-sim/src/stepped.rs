@@ -10,7 +10,7 @@
 //! robot's bytes to the host. Bytes take their wire time in simulated time;
 //! nothing sleeps for it.
 
-use horton_lockstep::{Clock, EPOCH_NS, NO_LIMIT, real_monotonic_ns};
+use horton_lockstep::{Clock, EPOCH_NS, NO_LIMIT, Readiness, real_monotonic_ns};
 use horton_protocol::DELIMITER;
 use horton_sim::lockstep::Answers;
 use horton_sim::{Outbox, Robot};
@@ -36,28 +36,14 @@ const SLICE_NS: u64 = 20_000_000;
 /// Before the run: waits until every expected participant is ready, then
 /// sets the clock to the epoch. The signal's name if stopped first.
 pub fn start(clock: &Clock) -> Option<&'static str> {
-    let since = real_monotonic_ns();
-    loop {
-        if let Some(sig) = signals::stop_requested() {
-            return Some(sig);
-        }
-        let missing = clock.not_ready();
-        if missing.is_empty() {
-            break;
-        }
-        if real_monotonic_ns() - since >= READY_GRACE_NS {
-            let names: Vec<_> = missing.iter().map(|s| s.name()).collect();
-            eprintln!(
-                "horton-sim: lockstep: {} not ready after {} s; starting the run anyway",
-                names.join(", "),
-                READY_GRACE_NS / 1_000_000_000
-            );
-            break;
-        }
-        let seen = clock.ack();
-        if clock.not_ready().len() == missing.len() {
-            clock.wait_ack(seen, SLICE_NS);
-        }
+    let ready = clock.wait_ready(READY_GRACE_NS, SLICE_NS, &|| {
+        signals::stop_requested().is_some()
+    });
+    if ready == Readiness::Stopped {
+        return signals::stop_requested();
+    }
+    if let Some(warning) = ready.late_warning("horton-sim", READY_GRACE_NS) {
+        eprintln!("{warning}");
     }
     clock.set_now(EPOCH_NS);
     println!(
