@@ -375,11 +375,15 @@ fn with_serial_timing_a_command_takes_its_wire_time_and_the_hold_runs_from_its_a
     // The default profile: serial timing on at 115200 baud.
     let sim = Sim::start(&dir);
     sim.wait_ready(1);
-    assert!(
-        sim.log()
-            .contains("serial timing: 10 bits per byte at 115200 baud"),
-        "{}",
-        sim.log()
+    // Announced after the pty's line (a loaded machine may look in between).
+    wait_for(
+        Duration::from_secs(5),
+        "the simulator to announce serial timing at 115200 baud",
+        || {
+            sim.log()
+                .contains("serial timing: 10 bits per byte at 115200 baud")
+                .then_some(())
+        },
     );
     let mut link = Link::open(&sim.link());
     link.hello();
@@ -658,7 +662,8 @@ fn injected_faults_corrupt_the_line_and_the_readings_and_the_robot_lives_on() {
     std::fs::write(&config, text).unwrap();
     let mut sim = Sim::spawn(&dir, &[], &config, &["--duration", "6"]);
     sim.wait_ready(1);
-    let log = sim.log();
+    // The announcements follow the pty's line; a loaded machine may run the
+    // test between them.
     for what in [
         "bit flips",
         "garbage",
@@ -666,7 +671,11 @@ fn injected_faults_corrupt_the_line_and_the_readings_and_the_robot_lives_on() {
         "thermocouple L2+ reads NaN",
         "S1- reads -100 C",
     ] {
-        assert!(log.contains(what), "{what} not announced:\n{log}");
+        wait_for(
+            Duration::from_secs(5),
+            &format!("the simulator to announce {what}"),
+            || sim.log().contains(what).then_some(()),
+        );
     }
     let mut link = Link::open(&sim.link());
     let mut frames = 0;
