@@ -191,19 +191,33 @@ static void serve_rx(void) {
     }
 }
 
-/* The ADC's wait: the UART served, and the core idle between interrupts
- * (the conversion's own, ADC_vect, wakes it) instead of polling: quieter
- * for the ADC on a real Mega, and simavr skips the idle cycles. */
-static void serve_rx_then_idle(void) {
-    serve_rx();
+/* Sleeps (idle: timers, PWM and the UART run on) until the next interrupt
+ * if no byte waits and `still_waiting()` holds. Both are checked with
+ * interrupts off, and the instruction after `sei` (the sleep) runs before
+ * any interrupt, so one that comes in between still wakes the core at once.
+ * Saves the Mega's power; simavr skips the idle cycles instead of
+ * interpreting a polling loop (several times faster). */
+static void idle_while(uint8_t (*still_waiting)(void)) {
     cli();
-    if (!uart_rx_pending() && angle_busy()) {
+    if (!uart_rx_pending() && still_waiting()) {
         sleep_enable();
         sei();
         sleep_cpu();
         sleep_disable();
     }
     sei();
+}
+
+/* When the next sensor pass is due (main's loop). */
+static uint32_t next_ms;
+static uint8_t pass_not_due(void) { return (int32_t)(tick_millis() - next_ms) < 0; }
+
+/* The ADC's wait: the UART served, and the core idle between interrupts
+ * (the conversion's own, ADC_vect, wakes it) instead of polling: quieter
+ * for the ADC on a real Mega. */
+static void serve_rx_then_idle(void) {
+    serve_rx();
+    idle_while(angle_busy);
 }
 
 static void sample_and_send(void) {
@@ -243,23 +257,6 @@ static void sample_and_send(void) {
     horton_stats.sensor_frames++;
 }
 
-/* Sleeps (idle: timers, PWM and the UART run on) until the next interrupt,
- * the 1-ms tick or a byte in or out, unless a byte waits or the next pass
- * is due: nothing in the loop can be due before one of those. The check
- * runs with interrupts off, and the instruction after `sei` (the sleep)
- * runs before any interrupt, so a byte that arrives in between still wakes
- * the loop at once. Saves the Mega's power; simavr skips the idle cycles
- * instead of interpreting the polling loop (several times faster). */
-static void idle_until_interrupt(uint32_t next_ms) {
-    cli();
-    if (!uart_rx_pending() && (int32_t)(tick_millis() - next_ms) < 0) {
-        sleep_enable();
-        sei();
-        sleep_cpu();
-        sleep_disable();
-    }
-    sei();
-}
 
 int main(void) {
     pwm_init();
@@ -288,7 +285,8 @@ int main(void) {
     uart_write(&idle, 1);
     send_hello();
 
-    uint32_t next_ms = tick_millis(), petted_ms = next_ms;
+    next_ms = tick_millis();
+    uint32_t petted_ms = next_ms;
     for (;;) {
         serve_rx();
         uint32_t now = tick_millis();
@@ -311,6 +309,8 @@ int main(void) {
             next_ms += PERIOD_MS;
             sample_and_send();
         }
-        idle_until_interrupt(next_ms);
+        /* Until the 1-ms tick or a byte in or out, unless the next pass is
+         * due: nothing in the loop can be due before one of those. */
+        idle_while(pass_not_due);
     }
 }

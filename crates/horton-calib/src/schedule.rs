@@ -38,6 +38,11 @@ pub struct ExcitationPlan {
     pub cooldown_max_s: f64,
 }
 
+/// The first wire's rest at least: the supervisor's rest check
+/// (crates/horton-safety/src/rest.rs: unpowered this long, then its window)
+/// and half a second to spare.
+const FIRST_REST_MIN_S: f64 = horton_safety::REST_UNPOWERED_S + horton_safety::REST_WINDOW_S + 0.5;
+
 impl ExcitationPlan {
     /// The default excitation: heat quickly towards the ceiling, cool, hold
     /// a lower duty, cool down. Two duty levels and three zero-duty spans
@@ -104,9 +109,7 @@ impl ExcitationPlan {
     pub fn longest_s(&self) -> f64 {
         let per_wire =
             self.rest_s + self.steps.iter().map(|s| s.hold_s).sum::<f64>() + self.cooldown_max_s;
-        let first_rest_extra =
-            (horton_safety::REST_UNPOWERED_S + horton_safety::REST_WINDOW_S + 0.5 - self.rest_s)
-                .max(0.0);
+        let first_rest_extra = (FIRST_REST_MIN_S - self.rest_s).max(0.0);
         per_wire * self.wires.len() as f64 + first_rest_extra
     }
 }
@@ -234,9 +237,7 @@ impl Excitation {
     /// with the room is distrusted before anything is fitted to it.
     fn rest_s(&self) -> f64 {
         if self.index == 0 {
-            self.plan
-                .rest_s
-                .max(horton_safety::REST_UNPOWERED_S + horton_safety::REST_WINDOW_S + 0.5)
+            self.plan.rest_s.max(FIRST_REST_MIN_S)
         } else {
             self.plan.rest_s
         }

@@ -563,11 +563,14 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
         // opener sent arrives; what the old boot had not yet shifted out is
         // lost with it. Then bytes out to the pty, bytes in to the UART.
         if port_opens.as_ref().is_some_and(|w| w.take() > 0) {
-            reset_on_open(&mut mcu, &mut out_bytes, &mut out_due, slice_end_ns);
+            reset_on_open(
+                &mut mcu,
+                &mut out_bytes,
+                &mut out_due,
+                &mut stepper,
+                slice_end_ns,
+            );
             resets_on_open += 1;
-            if let Some(s) = stepper.as_mut() {
-                s.on_board_reset();
-            }
         }
         scratch.clear();
         while let Some(&(b, due)) = out_due.front() {
@@ -612,11 +615,14 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
                 pty.wait(1_000_000, false);
             }
             if port_opens.as_ref().is_some_and(|w| w.take() > 0) {
-                reset_on_open(&mut mcu, &mut out_bytes, &mut out_due, slice_end_ns);
+                reset_on_open(
+                    &mut mcu,
+                    &mut out_bytes,
+                    &mut out_due,
+                    &mut stepper,
+                    slice_end_ns,
+                );
                 resets_on_open += 1;
-                if let Some(s) = stepper.as_mut() {
-                    s.on_board_reset();
-                }
             }
         }
         while let Some(&b) = in_queue.front() {
@@ -742,17 +748,22 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
 }
 
 /// The board's reset when a host opens the port (DTR): what the old boot
-/// had not yet shifted out is lost with it.
+/// had not yet shifted out is lost with it, and a lockstep run's exchange
+/// starts over.
 fn reset_on_open(
     mcu: &mut Mcu,
     out_bytes: &mut Vec<(u8, u64)>,
     out_due: &mut VecDeque<(u8, u64)>,
+    stepper: &mut Option<Stepper>,
     at_ns: u64,
 ) {
     mcu.external_reset();
     mcu.take_uart(out_bytes);
     out_bytes.clear();
     out_due.clear();
+    if let Some(s) = stepper.as_mut() {
+        s.on_board_reset();
+    }
     println!(
         "horton-hil: the port was opened: the board resets (DTR) at MCU t = {:.3} s",
         at_ns as f64 * 1e-9
