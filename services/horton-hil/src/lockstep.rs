@@ -2,8 +2,8 @@
 //! `robot.port = "simavr"`, docs/ARCHITECTURE.md section 11): the MCU's
 //! clock is the run's virtual clock. The harness moves it slice by slice as
 //! the MCU runs, never past a participant's deadline it has not served, and
-//! while a sensor frame that reached the host awaits its command it waits
-//! (wall time) for the command before the MCU runs on. So a run takes as
+//! while a sensor frame that reached the host awaits its command (or the
+//! hello its model frame) it waits (wall time) for it before the MCU runs on. So a run takes as
 //! long as its computation, on any machine: a harness that the machine
 //! cannot run in real time (a slow or oversubscribed CI machine) still
 //! shows what the firmware and the stack do together, with every byte's
@@ -28,6 +28,9 @@ const PARTICIPANT_GRACE_NS: u64 = 1_000_000_000;
 const READY_GRACE_NS: u64 = 30_000_000_000;
 /// The longest a wait sleeps before it looks at signals again.
 pub const WAIT_SLICE_NS: u64 = 20_000_000;
+
+/// The protocol the firmware speaks (firmware/src/protocol.h, HORTON_VERSION).
+const FIRMWARE_PROTOCOL: u8 = horton_protocol::PROTOCOL_VERSION;
 
 pub struct Stepper {
     clock: Clock,
@@ -54,7 +57,7 @@ impl Stepper {
             .map_err(|e| format!("cannot open the lockstep clock {}: {e}", path.display()))?;
         Ok(Some(Stepper {
             clock,
-            answers: Answers::new(),
+            answers: Answers::new(FIRMWARE_PROTOCOL),
             first_pending: true,
             awaiting_since: None,
             given_up_due: None,
@@ -146,7 +149,7 @@ impl Stepper {
     /// The board reset (a host opened the port): the exchange starts over
     /// with the next hello; nothing sent before it awaits an answer.
     pub fn on_board_reset(&mut self) {
-        self.answers = Answers::new();
+        self.answers = Answers::new(FIRMWARE_PROTOCOL);
     }
 
     /// Bytes that reached the host.

@@ -1,24 +1,40 @@
 //! Whether the stack has answered, for a lockstep run (docs/ARCHITECTURE.md
-//! section 11): the simulator moves its clock only when it owes the host
+//! section 11): the simulator moves its clock only when the host owes it
 //! nothing. It reads the bytes going each way as the other end does: a
 //! sensor frame reaching the host after a hello is awaiting its command; a
-//! command frame from the host answers it. Pure: bytes in, a flag out.
+//! command frame from the host answers it. A protocol-2 hello awaits the
+//! model frame the driver answers it with: otherwise the clock would run on
+//! while the driver wakes, and the model frame (about 19 ms on the wire at 115200 baud,
+//! ahead of the first commands) would start at a virtual time that depends
+//! on the machine's scheduling, and so would every command queued behind
+//! it. Pure: bytes in, a flag out.
 
-use horton_protocol::{Decoder, HostFrame, RobotFrame};
+use horton_protocol::{Decoder, HostFrame, PROTOCOL_VERSION_1, RobotFrame};
 
-#[derive(Debug, Default)]
+#[derive(Debug)]
 pub struct Answers {
     to_host: Decoder<RobotFrame>,
     from_host: Decoder<HostFrame>,
     /// A hello has reached the host: it answers sensor frames from now on.
     connected: bool,
-    awaiting: bool,
+    /// A sensor frame awaits its command.
+    awaiting_command: bool,
+    /// A protocol-2 hello awaits the host's model frame.
+    awaiting_model: bool,
     host_frames: u64,
 }
 
 impl Answers {
-    pub fn new() -> Self {
-        Self::default()
+    /// For a robot speaking `protocol_version` (its frames carry it).
+    pub fn new(protocol_version: u8) -> Self {
+        Self {
+            to_host: Decoder::with_version(protocol_version),
+            from_host: Decoder::with_version(protocol_version),
+            connected: false,
+            awaiting_command: false,
+            awaiting_model: false,
+            host_frames: 0,
+        }
     }
 
     /// Bytes that reached the host.
@@ -26,11 +42,12 @@ impl Answers {
         self.to_host.push(bytes);
         while let Some(frame) = self.to_host.next_frame() {
             match frame {
-                RobotFrame::Hello(_) => {
+                RobotFrame::Hello(h) => {
                     self.connected = true;
-                    self.awaiting = false;
+                    self.awaiting_command = false;
+                    self.awaiting_model = h.protocol_version > PROTOCOL_VERSION_1;
                 }
-                RobotFrame::Sensor(_) if self.connected => self.awaiting = true,
+                RobotFrame::Sensor(_) if self.connected => self.awaiting_command = true,
                 RobotFrame::Sensor(_) => {}
             }
         }
@@ -41,15 +58,18 @@ impl Answers {
         self.from_host.push(bytes);
         while let Some(frame) = self.from_host.next_frame() {
             self.host_frames += 1;
-            if let HostFrame::Command(_) = frame {
-                self.awaiting = false;
+            match frame {
+                HostFrame::Command(_) => self.awaiting_command = false,
+                HostFrame::Model(_) => self.awaiting_model = false,
+                HostFrame::HelloRequest => {}
             }
         }
     }
 
-    /// A sensor frame reached the host and no command has come since.
+    /// A sensor frame reached the host and no command has come since, or a
+    /// protocol-2 hello did and no model frame has come since.
     pub fn awaiting(&self) -> bool {
-        self.awaiting
+        self.awaiting_command || self.awaiting_model
     }
 
     /// Valid frames the host has written so far.
@@ -59,49 +79,107 @@ impl Answers {
 
     /// Stops waiting for the answer to the last sensor frame (it is late).
     pub fn give_up(&mut self) {
-        self.awaiting = false;
+        self.awaiting_command = false;
+        self.awaiting_model = false;
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use horton_protocol::{CommandFrame, Hello, SensorFrame, WireFrame};
+    use horton_protocol::onboard::{ModelFrame, WireBound};
+    use horton_protocol::{
+        CommandFrame, Hello, PROTOCOL_VERSION, SensorFrame, WireFrame, write_wire_with_version,
+    };
 
-    fn wire(frame: &impl WireFrame) -> Vec<u8> {
+    const V1: u8 = PROTOCOL_VERSION_1;
+    const V2: u8 = PROTOCOL_VERSION;
+
+    fn wire(frame: &impl WireFrame, version: u8) -> Vec<u8> {
         let mut v = Vec::new();
-        frame.write_wire(&mut v);
+        write_wire_with_version(frame, version, &mut v);
         v
     }
-    fn sensor(seq: u32) -> Vec<u8> {
-        wire(&RobotFrame::Sensor(SensorFrame::from_readings(
-            seq,
-            seq * 10_000,
-            &[25.0; 10],
-            &[0.0; 5],
-        )))
+    fn sensor(seq: u32, version: u8) -> Vec<u8> {
+        let frame = SensorFrame::from_readings(seq, seq * 10_000, &[25.0; 10], &[0.0; 5]);
+        wire(&RobotFrame::Sensor(frame), version)
+    }
+    fn command(seq: u32, version: u8) -> Vec<u8> {
+        wire(&HostFrame::Command(CommandFrame::zero(seq)), version)
+    }
+    fn hello(version: u8) -> Vec<u8> {
+        let hello = Hello {
+            protocol_version: version,
+            ..Hello::new(20, 10)
+        };
+        wire(&RobotFrame::Hello(hello), version)
+    }
+
+    fn model() -> Vec<u8> {
+        wire(
+            &HostFrame::Model(Box::new(ModelFrame {
+                horizon_ms: 20,
+                wires: [WireBound {
+                    switch_c: 25.0,
+                    hot_k0: 20.0,
+                    hot_k1: 0.25,
+                    cold_k0: 30.0,
+                    cold_k1: 0.5,
+                }; 10],
+            })),
+            V2,
+        )
     }
 
     #[test]
     fn a_sensor_frame_after_the_hello_awaits_a_command() {
-        let mut a = Answers::new();
-        a.on_tx(&sensor(0));
+        let mut a = Answers::new(V1);
+        a.on_tx(&sensor(0, V1));
         assert!(!a.awaiting(), "before the hello the host answers nothing");
-        a.on_rx(&wire(&HostFrame::HelloRequest));
+        a.on_rx(&wire(&HostFrame::HelloRequest, V1));
         assert_eq!(a.host_frames(), 1);
-        a.on_tx(&wire(&RobotFrame::Hello(Hello::new(20, 10))));
-        assert!(!a.awaiting());
-        let s = sensor(1);
+        a.on_tx(&hello(V1));
+        assert!(
+            !a.awaiting(),
+            "a protocol-1 host answers a hello with nothing"
+        );
+        let s = sensor(1, V1);
         a.on_tx(&s[..5]);
         assert!(!a.awaiting(), "only a whole frame counts");
         a.on_tx(&s[5..]);
         assert!(a.awaiting());
-        let c = wire(&HostFrame::Command(CommandFrame::zero(7)));
+        let c = command(7, V1);
         a.on_rx(&c[..c.len() - 1]);
         assert!(a.awaiting(), "the command is not through yet");
         a.on_rx(&c[c.len() - 1..]);
         assert!(!a.awaiting());
-        a.on_tx(&sensor(2));
+        a.on_tx(&sensor(2, V1));
+        assert!(a.awaiting());
+        a.give_up();
+        assert!(!a.awaiting());
+    }
+
+    #[test]
+    fn a_protocol_2_hello_awaits_the_model_frame_and_only_that() {
+        let mut a = Answers::new(V2);
+        a.on_rx(&wire(&HostFrame::HelloRequest, V2));
+        a.on_tx(&hello(V2));
+        assert!(
+            a.awaiting(),
+            "the driver answers a protocol-2 hello with its model"
+        );
+        a.on_rx(&command(0, V2));
+        assert!(a.awaiting(), "a command is not the model frame");
+        a.on_rx(&model());
+        assert!(!a.awaiting());
+        // A model frame re-sent later answers no sensor frame.
+        a.on_tx(&sensor(1, V2));
+        a.on_rx(&model());
+        assert!(a.awaiting(), "the sensor frame still awaits its command");
+        a.on_rx(&command(1, V2));
+        assert!(!a.awaiting());
+        // A robot that reboots says hello again: the model is owed again.
+        a.on_tx(&hello(V2));
         assert!(a.awaiting());
         a.give_up();
         assert!(!a.awaiting());
@@ -109,9 +187,9 @@ mod tests {
 
     #[test]
     fn a_corrupt_frame_awaits_nothing() {
-        let mut a = Answers::new();
-        a.on_tx(&wire(&RobotFrame::Hello(Hello::new(20, 10))));
-        let mut s = sensor(3);
+        let mut a = Answers::new(V1);
+        a.on_tx(&hello(V1));
+        let mut s = sensor(3, V1);
         s[4] ^= 0x40;
         a.on_tx(&s);
         assert!(!a.awaiting(), "the host cannot answer a frame it drops");

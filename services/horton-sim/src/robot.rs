@@ -308,6 +308,10 @@ impl Robot {
     pub fn decoder_stats(&self) -> DecoderStats {
         self.decoder.stats()
     }
+    /// The protocol version this robot speaks (its hello says it).
+    pub fn protocol_version(&self) -> u8 {
+        self.settings.hello.protocol_version
+    }
     pub fn counters(&self) -> RobotCounters {
         self.counters
     }

@@ -3,8 +3,8 @@
 //! the stack has answered, so a run takes as long as its computation.
 //!
 //! Each turn: read what the host wrote (whole frames, at the time standing
-//! still); while a sensor frame that reached the host awaits its command,
-//! wait for it (wall time, at most `ANSWER_GRACE_NS`); then move the clock
+//! still); while a sensor frame that reached the host awaits its command
+//! (or a protocol-2 hello its model frame), wait for it (wall time, at most `ANSWER_GRACE_NS`); then move the clock
 //! to the robot's next wake-up (or a participant's deadline, or the run's
 //! end), let the participants due by then serve it, and only then hand the
 //! robot's bytes to the host. Bytes take their wire time in simulated time;
@@ -65,7 +65,7 @@ pub fn run(
     sim: &mut Shell,
     out: &mut Outbox,
 ) -> (String, String) {
-    let mut answers = Answers::new();
+    let mut answers = Answers::new(robot.protocol_version());
     let mut rx = Vec::with_capacity(4096);
     let mut buf = [0u8; 4096];
     let wall_start = real_monotonic_ns();
