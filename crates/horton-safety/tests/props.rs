@@ -6,9 +6,8 @@
 //! requests (full, random, bang-bang; NaN and out-of-range values too):
 //! the true temperature never exceeds `T_max`, sampled every 0.5 ms.
 //!
-//! Ten wires per case, each its own plant: `CASES` cases are `10 * CASES`
-//! random plants. The 10^5-plant run is `#[ignore]`d (see the report in
-//! crates/horton-safety/SAFETY_PROOF.md for its time).
+//! Ten wires per case, each its own plant: `TOTAL_CASES` cases are 10^5
+//! random plants, the count, in the suite itself.
 
 mod support;
 
@@ -24,28 +23,36 @@ fn scenario() -> impl Strategy<Value = Scenario> {
         .prop_map(|(seed, gamma, request_kind)| Scenario::random(seed, gamma, request_kind))
 }
 
-const CASES: u32 = 2_000;
+/// The 10^5 random plants: 10^4 cases of ten wires.
+const TOTAL_CASES: u32 = 10_000;
 
-proptest! {
-    #![proptest_config(ProptestConfig::with_cases(CASES))]
-
-    #[test]
-    fn no_plant_in_the_box_passes_t_max(s in scenario()) {
-        let out = run_scenario(&s, 1_000);
-        prop_assert!(out.peak_c <= s.t_max_c, "{:?}: peak {} C on wire {}", s, out.peak_c, out.peak_wire);
-    }
-}
-
-/// The 10^5 random plants (10^4 cases of ten wires).
+/// Split over the machine's cores (each runner draws its own cases): the
+/// count is the issue's, the wall time about 110 s on CI's two cores.
 #[test]
-#[ignore = "10^5 plants: about a minute in the debug profile; run with --ignored"]
-fn one_hundred_thousand_plants() {
-    let mut runner = proptest::test_runner::TestRunner::new(ProptestConfig::with_cases(10_000));
-    runner
-        .run(&scenario(), |s| {
-            let out = run_scenario(&s, 1_000);
-            prop_assert!(out.peak_c <= s.t_max_c, "{:?}: peak {}", s, out.peak_c);
-            Ok(())
-        })
-        .unwrap();
+fn no_plant_in_the_box_passes_t_max() {
+    let runners = std::thread::available_parallelism()
+        .map_or(1, |n| n.get() as u32)
+        .min(4);
+    std::thread::scope(|scope| {
+        for i in 0..runners {
+            let cases = TOTAL_CASES / runners + u32::from(i < TOTAL_CASES % runners);
+            scope.spawn(move || {
+                let mut runner =
+                    proptest::test_runner::TestRunner::new(ProptestConfig::with_cases(cases));
+                runner
+                    .run(&scenario(), |s| {
+                        let out = run_scenario(&s, 1_000);
+                        prop_assert!(
+                            out.peak_c <= s.t_max_c,
+                            "{:?}: peak {} C on wire {}",
+                            s,
+                            out.peak_c,
+                            out.peak_wire
+                        );
+                        Ok(())
+                    })
+                    .unwrap();
+            });
+        }
+    });
 }
