@@ -53,6 +53,18 @@ fn lockstep_run(tag: &str) -> Run {
         (simulated_s - SIMULATED_S).abs() < 0.05,
         "the run reached {simulated_s} simulated s, not {SIMULATED_S}: {line}"
     );
+    // Every answer came while the clock stood still: a wait that ran out
+    // would move the clock on at a wall-time moment (and still be the same
+    // in both runs if it always ran out).
+    let sim_log = std::fs::read_to_string(log_dir.join("sim.log")).expect("sim.log");
+    let waits = sim_log
+        .lines()
+        .find(|l| l.starts_with("horton-sim: lockstep: ") && l.contains(" answers late"))
+        .unwrap_or_else(|| panic!("no lockstep summary in sim.log:\n{sim_log}"));
+    assert!(
+        waits.contains(" 0 answers late, 0 participant deadlines late"),
+        "the simulator gave up waiting for the stack: {waits}\n{sim_log}"
+    );
     let path = log_dir.join(truth::FILE_NAME);
     let truth = std::fs::read(&path).expect("sim_truth.csv");
     let rows = truth::read(&path).expect("ground truth parses");

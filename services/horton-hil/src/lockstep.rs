@@ -2,8 +2,9 @@
 //! `robot.port = "simavr"`, docs/ARCHITECTURE.md section 11): the MCU's
 //! clock is the run's virtual clock. The harness moves it slice by slice as
 //! the MCU runs, never past a participant's deadline it has not served, and
-//! while a sensor frame that reached the host awaits its command (or the
-//! hello its model frame) it waits (wall time) for it before the MCU runs on. So a run takes as
+//! while a sensor frame that reached the host awaits its command (or a
+//! hello its model frame) it waits (wall time) for it before the MCU runs
+//! on. So a run takes as
 //! long as its computation, on any machine: a harness that the machine
 //! cannot run in real time (a slow or oversubscribed CI machine) still
 //! shows what the firmware and the stack do together, with every byte's
@@ -29,7 +30,8 @@ const READY_GRACE_NS: u64 = 30_000_000_000;
 /// The longest a wait sleeps before it looks at signals again.
 pub const WAIT_SLICE_NS: u64 = 20_000_000;
 
-/// The protocol the firmware speaks (firmware/src/protocol.h, HORTON_VERSION).
+/// The protocol the firmware speaks (firmware/src/protocol.h, HORTON_VERSION;
+/// the test at the end checks that they agree).
 const FIRMWARE_PROTOCOL: u8 = horton_protocol::PROTOCOL_VERSION;
 
 pub struct Stepper {
@@ -189,7 +191,7 @@ impl Stepper {
             if self.first_pending {
                 "frame from the driver"
             } else {
-                "command answering the last sensor frame"
+                self.answers.owed().describe()
             },
             grace as f64 * 1e-9,
             (self.clock.now_ns().saturating_sub(EPOCH_NS)) as f64 * 1e-9
@@ -222,5 +224,27 @@ impl Stepper {
             d if Some(d) == self.given_up_due => NO_LIMIT,
             d => d,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::FIRMWARE_PROTOCOL;
+
+    #[test]
+    fn the_firmware_speaks_the_protocol_the_stepper_decodes() {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../firmware/src/protocol.h");
+        let header = std::fs::read_to_string(path).expect("firmware/src/protocol.h");
+        let version = header
+            .lines()
+            .find_map(|l| l.trim().strip_prefix("#define HORTON_VERSION"))
+            .map(|v| v.trim())
+            .unwrap_or_else(|| panic!("{path}: no #define HORTON_VERSION"));
+        let version = u8::from_str_radix(version.trim_start_matches("0x"), 16)
+            .unwrap_or_else(|e| panic!("{path}: HORTON_VERSION {version}: {e}"));
+        assert_eq!(
+            version, FIRMWARE_PROTOCOL,
+            "{path} speaks protocol {version}; services/horton-hil/src/lockstep.rs decodes {FIRMWARE_PROTOCOL}"
+        );
     }
 }

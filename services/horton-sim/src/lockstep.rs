@@ -3,11 +3,11 @@
 //! nothing. It reads the bytes going each way as the other end does: a
 //! sensor frame reaching the host after a hello is awaiting its command; a
 //! command frame from the host answers it. A protocol-2 hello awaits the
-//! model frame the driver answers it with: otherwise the clock would run on
-//! while the driver wakes, and the model frame (about 19 ms on the wire at 115200 baud,
-//! ahead of the first commands) would start at a virtual time that depends
-//! on the machine's scheduling, and so would every command queued behind
-//! it. Pure: bytes in, a flag out.
+//! model frame the driver answers every hello with: otherwise the clock
+//! would run on while the driver wakes, and the model frame (about 19 ms on
+//! the wire at 115200 baud, ahead of the first commands) would start at a
+//! virtual time that depends on the machine's scheduling, and so would
+//! every command queued behind it. Pure: bytes in, a flag out.
 
 use horton_protocol::{Decoder, HostFrame, PROTOCOL_VERSION_1, RobotFrame};
 
@@ -19,20 +19,42 @@ pub struct Answers {
     connected: bool,
     /// A sensor frame awaits its command.
     awaiting_command: bool,
-    /// A protocol-2 hello awaits the host's model frame.
-    awaiting_model: bool,
+    /// Protocol-2 hellos not yet answered with a model frame (two hellos
+    /// in one batch, a boot hello and the requested one, owe two).
+    models_owed: u32,
     host_frames: u64,
 }
 
+/// What the host owes, for a message when it is late.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Owed {
+    Nothing,
+    /// The command answering the last sensor frame.
+    Command,
+    /// The model frame answering a protocol-2 hello.
+    Model,
+}
+
+impl Owed {
+    pub fn describe(self) -> &'static str {
+        match self {
+            Owed::Nothing => "nothing",
+            Owed::Command => "command answering the last sensor frame",
+            Owed::Model => "model frame answering the robot's hello",
+        }
+    }
+}
+
 impl Answers {
-    /// For a robot speaking `protocol_version` (its frames carry it).
+    /// For a robot speaking `protocol_version` (its frames carry it; frames
+    /// of another version are dropped, as the robot and the driver drop them).
     pub fn new(protocol_version: u8) -> Self {
         Self {
             to_host: Decoder::with_version(protocol_version),
             from_host: Decoder::with_version(protocol_version),
             connected: false,
             awaiting_command: false,
-            awaiting_model: false,
+            models_owed: 0,
             host_frames: 0,
         }
     }
@@ -45,7 +67,9 @@ impl Answers {
                 RobotFrame::Hello(h) => {
                     self.connected = true;
                     self.awaiting_command = false;
-                    self.awaiting_model = h.protocol_version > PROTOCOL_VERSION_1;
+                    if h.protocol_version > PROTOCOL_VERSION_1 {
+                        self.models_owed += 1;
+                    }
                 }
                 RobotFrame::Sensor(_) if self.connected => self.awaiting_command = true,
                 RobotFrame::Sensor(_) => {}
@@ -60,16 +84,27 @@ impl Answers {
             self.host_frames += 1;
             match frame {
                 HostFrame::Command(_) => self.awaiting_command = false,
-                HostFrame::Model(_) => self.awaiting_model = false,
+                HostFrame::Model(_) => self.models_owed = self.models_owed.saturating_sub(1),
                 HostFrame::HelloRequest => {}
             }
         }
     }
 
+    /// What the host owes now (a model first: it was asked for first).
+    pub fn owed(&self) -> Owed {
+        if self.models_owed > 0 {
+            Owed::Model
+        } else if self.awaiting_command {
+            Owed::Command
+        } else {
+            Owed::Nothing
+        }
+    }
+
     /// A sensor frame reached the host and no command has come since, or a
-    /// protocol-2 hello did and no model frame has come since.
+    /// protocol-2 hello did and no model frame has answered it.
     pub fn awaiting(&self) -> bool {
-        self.awaiting_command || self.awaiting_model
+        self.owed() != Owed::Nothing
     }
 
     /// Valid frames the host has written so far.
@@ -77,10 +112,10 @@ impl Answers {
         self.host_frames
     }
 
-    /// Stops waiting for the answer to the last sensor frame (it is late).
+    /// Stops waiting for whatever is owed (it is late).
     pub fn give_up(&mut self) {
         self.awaiting_command = false;
-        self.awaiting_model = false;
+        self.models_owed = 0;
     }
 }
 
@@ -183,6 +218,46 @@ mod tests {
         assert!(a.awaiting());
         a.give_up();
         assert!(!a.awaiting());
+    }
+
+    #[test]
+    fn two_hellos_owe_two_model_frames_and_a_model_before_a_hello_answers_nothing() {
+        let mut a = Answers::new(V2);
+        a.on_rx(&model());
+        let mut both = hello(V2);
+        both.extend(hello(V2));
+        a.on_tx(&both);
+        assert_eq!(a.owed(), Owed::Model);
+        a.on_rx(&model());
+        assert!(a.awaiting(), "one model answers one hello");
+        a.on_tx(&sensor(1, V2));
+        a.on_rx(&command(0, V2));
+        assert_eq!(a.owed(), Owed::Model, "a command answers no hello");
+        a.on_rx(&model());
+        assert_eq!(a.owed(), Owed::Nothing);
+        a.on_tx(&sensor(2, V2));
+        a.on_rx(&model());
+        assert_eq!(a.owed(), Owed::Command, "a model answers no sensor frame");
+        a.on_rx(&command(1, V2));
+        assert_eq!(a.owed(), Owed::Nothing);
+    }
+
+    #[test]
+    fn frames_of_another_protocol_version_count_for_nothing() {
+        let mut a = Answers::new(V2);
+        a.on_rx(&wire(&HostFrame::HelloRequest, V1));
+        assert_eq!(a.host_frames(), 0, "a version-1 frame is dropped");
+        a.on_tx(&hello(V1));
+        a.on_tx(&sensor(0, V1));
+        assert!(
+            !a.awaiting(),
+            "version-1 robot frames reach a version-2 host as nothing"
+        );
+        a.on_tx(&hello(V2));
+        a.on_rx(&model());
+        a.on_tx(&sensor(1, V2));
+        a.on_rx(&command(0, V1));
+        assert!(a.awaiting(), "a version-1 command answers nothing");
     }
 
     #[test]

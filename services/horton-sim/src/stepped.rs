@@ -4,10 +4,10 @@
 //!
 //! Each turn: read what the host wrote (whole frames, at the time standing
 //! still); while a sensor frame that reached the host awaits its command
-//! (or a protocol-2 hello its model frame), wait for it (wall time, at most `ANSWER_GRACE_NS`); then move the clock
-//! to the robot's next wake-up (or a participant's deadline, or the run's
-//! end), let the participants due by then serve it, and only then hand the
-//! robot's bytes to the host. Bytes take their wire time in simulated time;
+//! (or a protocol-2 hello its model frame), wait for it (wall time, at most
+//! `ANSWER_GRACE_NS`); then move the clock to the robot's next wake-up (or
+//! a participant's deadline, or the run's end), let the participants due by
+//! then serve it, and only then hand the robot's bytes to the host. Bytes take their wire time in simulated time;
 //! nothing sleeps for it.
 
 use horton_lockstep::{Clock, EPOCH_NS, NO_LIMIT, Readiness, real_monotonic_ns};
@@ -106,7 +106,7 @@ pub fn run(
                 if first_pending {
                     "hello request from the driver"
                 } else {
-                    "command answering the last sensor frame"
+                    answers.owed().describe()
                 },
                 grace as f64 * 1e-9,
                 (now - EPOCH_NS) as f64 * 1e-9
