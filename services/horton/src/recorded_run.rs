@@ -63,10 +63,78 @@ impl RecordedRun {
 
     /// The run's time 0 on CLOCK_MONOTONIC as far as the log knows it: the
     /// first logger session's start (the logger is the first service started).
+    /// A lockstep run's logger starts in the pre-run, whose clock ends just
+    /// before the epoch, the run's simulated time 0 (crates/horton-lockstep):
+    /// there time 0 is the epoch, not the ~1000 s of pre-run before it.
     pub fn start_ns(&self) -> u64 {
-        self.sessions.first().map_or_else(
-            || self.sensors.first().map_or(0, |s| s.stamp_ns),
-            |s| s.start_mono_ns,
-        )
+        use horton_bus::lockstep::{EPOCH_NS, PRERUN_SPAN_NS};
+        let session_ns = self.sessions.first().map(|s| s.start_mono_ns);
+        let first_sensor_ns = self.sensors.first().map(|s| s.stamp_ns);
+        match (session_ns, first_sensor_ns) {
+            (Some(s), Some(f))
+                if (EPOCH_NS - PRERUN_SPAN_NS..EPOCH_NS).contains(&s) && f >= EPOCH_NS =>
+            {
+                EPOCH_NS
+            }
+            (Some(s), _) => s,
+            (None, f) => f.unwrap_or(0),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use horton_bus::lockstep::EPOCH_NS;
+
+    fn session(start_mono_ns: u64) -> Session {
+        Session {
+            start_mono_ns,
+            start_unix_ns: 0,
+            pid: 1,
+            namespace: "t".into(),
+            writer: "test".into(),
+            config_toml: String::new(),
+        }
+    }
+    fn sensor(stamp_ns: u64) -> SensorSample {
+        SensorSample {
+            seq: 0,
+            stamp_ns,
+            mcu_time_us: 0,
+            temperature_c: [25.0; horton_msgs::SMA_COUNT],
+            angle_deg: [0.0; horton_msgs::LIMB_COUNT],
+            valid: u32::MAX,
+            mcu_seq: 0,
+            _pad: 0,
+        }
+    }
+    fn run(session_ns: u64, first_sensor_ns: u64) -> RecordedRun {
+        RecordedRun {
+            sessions: vec![session(session_ns)],
+            sensors: vec![sensor(first_sensor_ns)],
+            ..RecordedRun::default()
+        }
+    }
+
+    #[test]
+    fn time_zero_is_the_logger_start_or_a_lockstep_run_epoch() {
+        // Real time: the logger starts a little before the first sample.
+        assert_eq!(
+            run(5_000_000_000_000, 5_000_300_000_000).start_ns(),
+            5_000_000_000_000
+        );
+        // Real time on a machine up for more than the epoch's 10 000 s.
+        let late = EPOCH_NS + 3_600_000_000_000;
+        assert_eq!(run(late, late + 300_000_000).start_ns(), late);
+        // Lockstep: the logger started in the pre-run, ~1000 s before the epoch.
+        let prerun = EPOCH_NS - 999_000_000_000;
+        assert_eq!(run(prerun, EPOCH_NS + 14_166_667).start_ns(), EPOCH_NS);
+        // No session record: the first sample.
+        let no_session = RecordedRun {
+            sensors: vec![sensor(42)],
+            ..RecordedRun::default()
+        };
+        assert_eq!(no_session.start_ns(), 42);
     }
 }

@@ -76,14 +76,15 @@ fn push_finite(series: &mut Series, t: f64, v: f32) {
     }
 }
 
-/// The figure of a run, time 0 at `start_ns`.
+/// The figure of a run, time 0 at `start_ns`; samples before it (a lockstep
+/// run's pre-run setpoints) are left out.
 pub fn figure(run: &RecordedRun, t_max_c: f64, period_s: f64, start_ns: u64) -> Figure {
     let t = |ns: u64| (ns as f64 - start_ns as f64) / 1e9;
     let mut fig = Figure {
         t_max_c,
         ..Figure::default()
     };
-    for s in &run.sensors {
+    for s in run.sensors.iter().filter(|s| s.stamp_ns >= start_ns) {
         let ts = t(s.stamp_ns);
         for j in 0..LIMB_COUNT {
             if s.angle_valid(j) {
@@ -97,21 +98,25 @@ pub fn figure(run: &RecordedRun, t_max_c: f64, period_s: f64, start_ns: u64) -> 
         }
         fig.end_s = fig.end_s.max(ts);
     }
-    for s in &run.setpoints {
+    for s in run.setpoints.iter().filter(|s| s.stamp_ns >= start_ns) {
         for j in 0..LIMB_COUNT {
             push_finite(&mut fig.setpoint_deg[j], t(s.stamp_ns), s.angle_deg[j]);
         }
     }
-    let times: Vec<f64> = run.safe_cmds.iter().map(|c| t(c.stamp_ns)).collect();
+    let safe_cmds: Vec<_> = run
+        .safe_cmds
+        .iter()
+        .filter(|c| c.stamp_ns >= start_ns)
+        .collect();
+    let times: Vec<f64> = safe_cmds.iter().map(|c| t(c.stamp_ns)).collect();
     for i in 0..SMA_COUNT {
-        let on: Vec<bool> = run
-            .safe_cmds
+        let on: Vec<bool> = safe_cmds
             .iter()
             .map(|c| c.limited & limited_bit(i) != 0)
             .collect();
         fig.limited_s[i] = intervals(&times, &on, period_s);
     }
-    for (c, &ts) in run.safe_cmds.iter().zip(&times) {
+    for (c, &ts) in safe_cmds.iter().zip(&times) {
         for i in 0..SMA_COUNT {
             push_finite(&mut fig.requested_pct[i], ts, 100.0 * c.requested[i]);
             push_finite(&mut fig.applied_pct[i], ts, 100.0 * c.duty[i]);
@@ -150,5 +155,30 @@ mod tests {
         assert!((got[0].0 - 0.02).abs() < 1e-12 && (got[0].1 - 0.08).abs() < 1e-12);
         assert!((got[1].0 - 0.15).abs() < 1e-12 && (got[1].1 - 0.16).abs() < 1e-12);
         assert!(intervals(&times, &[false; 20], 0.01).is_empty());
+    }
+
+    #[test]
+    fn samples_before_time_zero_are_left_out() {
+        use horton_msgs::Setpoint;
+        let start_ns = 10_000_000_000_000;
+        let setpoint = |stamp_ns| Setpoint {
+            seq: 0,
+            stamp_ns,
+            angle_deg: [1.0; LIMB_COUNT],
+            _pad: 0,
+        };
+        // A lockstep run's pre-run setpoints, ~900 s before the epoch.
+        let run = RecordedRun {
+            setpoints: vec![
+                setpoint(start_ns - 900_000_000_000),
+                setpoint(start_ns + 20_000_000),
+            ],
+            ..RecordedRun::default()
+        };
+        let fig = figure(&run, 90.0, 0.01, start_ns);
+        for (j, series) in fig.setpoint_deg.iter().enumerate() {
+            assert_eq!(series.len(), 1, "limb {j}: {series:?}");
+            assert!((series[0].0 - 0.02).abs() < 1e-9, "limb {j}: {series:?}");
+        }
     }
 }
