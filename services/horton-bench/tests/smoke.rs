@@ -103,6 +103,9 @@ fn a_short_benchmark_measures_every_figure() {
     assert!(s["missed_periods"].as_u64().is_some(), "missed_periods");
     positive(&s["cpu_total_percent"], "cpu total");
     positive(&s["cpu_without_sim_percent"], "cpu without the simulator");
+    // /proc counts CPU in 10-ms ticks: over 4 s the trajectory player's
+    // ~0.3 % is about one tick, so a process may read 0 (a loaded CI machine
+    // did); every process must be measured, and the busy ones must be seen.
     for name in [
         "sim",
         "driver",
@@ -112,6 +115,13 @@ fn a_short_benchmark_measures_every_figure() {
         "trajectory",
         "launcher",
     ] {
+        let v = &s["cpu_percent"][name];
+        let x = v
+            .as_f64()
+            .unwrap_or_else(|| panic!("cpu of {name}: not a number: {v}"));
+        assert!(x.is_finite() && x >= 0.0, "cpu of {name} = {x}");
+    }
+    for name in ["sim", "driver", "supervisor"] {
         positive(&s["cpu_percent"][name], &format!("cpu of {name}"));
     }
     positive(&s["zero_ms"]["median"], "time to zero duty");

@@ -77,6 +77,12 @@ fn run(loaded: horton_config::ServiceConfig) -> Result<(), String> {
         if waiter.wait(Duration::from_millis(200)).map_err(e)? == Wake::Stop {
             break;
         }
+        // The sample first: a setpoint or a safe_cmd published before it is
+        // then certainly in its queue below. Read the other way round, a
+        // sample that came while this loop was descheduled between the two
+        // reads was answered with the setpoint before the newest (lockstep
+        // runs differed under a loaded machine).
+        let newest_sample = sensor_sub.latest().map_err(e)?;
         if let Some(s) = setpoint_sub.latest().map_err(e)? {
             setpoint = Some(s);
             // Lockstep: the run starts only once we can answer a sample
@@ -96,7 +102,7 @@ fn run(loaded: horton_config::ServiceConfig) -> Result<(), String> {
             })
             .map_err(e)?;
         // Answer only the newest sample: the supervisor has zeroed older ones.
-        let Some(sample) = sensor_sub.latest().map_err(e)? else {
+        let Some(sample) = newest_sample else {
             continue;
         };
         let Some(sp) = setpoint else { continue };

@@ -73,6 +73,11 @@ pub fn series(path: &Path, spans: &[Span]) -> Result<Vec<WireRecording>, String>
     let mut rows: Vec<Row> = Vec::new();
     let mut duty: Vec<[f64; SMA_COUNT]> = Vec::new();
     let mut index_of: HashMap<u64, usize> = HashMap::new();
+    // The logger drains its topics one after another, so an answer can come
+    // before its sample in the log (a sample that arrived between the
+    // drains): such answers wait here for their sample.
+    let mut early_duty: HashMap<u64, [f64; SMA_COUNT]> = HashMap::new();
+    let mut early_distrusted: HashMap<u64, u32> = HashMap::new();
     let mut last_seq: Option<u64> = None;
     while let Some(entry) = reader
         .next_entry()
@@ -89,6 +94,8 @@ pub fn series(path: &Path, spans: &[Span]) -> Result<Vec<WireRecording>, String>
             Sample::Sensor(s) => {
                 if last_seq.is_some_and(|l| s.seq <= l) {
                     index_of.clear();
+                    early_duty.clear();
+                    early_distrusted.clear();
                 }
                 last_seq = Some(s.seq);
                 index_of.insert(s.seq, rows.len());
@@ -102,20 +109,25 @@ pub fn series(path: &Path, spans: &[Span]) -> Result<Vec<WireRecording>, String>
                             f64::NAN
                         }
                     }),
-                    distrusted: 0,
+                    distrusted: early_distrusted.remove(&s.seq).unwrap_or(0),
                 });
-                duty.push([f64::NAN; SMA_COUNT]);
+                duty.push(early_duty.remove(&s.seq).unwrap_or([f64::NAN; SMA_COUNT]));
             }
             Sample::SafeCmd(c) => {
-                if let Some(&i) = index_of.get(&c.sensor_seq) {
-                    duty[i] = c.duty.map(|u| f64::from(counts_to_duty(duty_to_counts(u))));
+                let applied = c.duty.map(|u| f64::from(counts_to_duty(duty_to_counts(u))));
+                match index_of.get(&c.sensor_seq) {
+                    Some(&i) => duty[i] = applied,
+                    None => {
+                        early_duty.insert(c.sensor_seq, applied);
+                    }
                 }
             }
-            Sample::SupervisorState(st) => {
-                if let Some(&i) = index_of.get(&st.sensor_seq) {
-                    rows[i].distrusted = st.distrusted;
+            Sample::SupervisorState(st) => match index_of.get(&st.sensor_seq) {
+                Some(&i) => rows[i].distrusted = st.distrusted,
+                None => {
+                    early_distrusted.insert(st.sensor_seq, st.distrusted);
                 }
-            }
+            },
             _ => {}
         }
     }
@@ -137,4 +149,76 @@ pub fn series(path: &Path, spans: &[Span]) -> Result<Vec<WireRecording>, String>
             }
         })
         .collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use horton_log::{LogWriter, RecordedSafeCommand, Session};
+    use horton_msgs::{LIMB_COUNT, SensorSample};
+
+    fn sensor(seq: u64) -> Sample {
+        Sample::Sensor(SensorSample {
+            seq,
+            stamp_ns: 1_000 + seq * 10,
+            mcu_time_us: seq * 10_000,
+            temperature_c: [30.0 + seq as f32; SMA_COUNT],
+            angle_deg: [0.0; LIMB_COUNT],
+            valid: u32::MAX,
+            mcu_seq: seq as u32,
+            _pad: 0,
+        })
+    }
+    fn answer(sensor_seq: u64, duty: f32) -> Sample {
+        Sample::SafeCmd(RecordedSafeCommand {
+            seq: sensor_seq,
+            stamp_ns: 1_000 + sensor_seq * 10 + 5,
+            sensor_seq,
+            duty: [duty; SMA_COUNT],
+            u_max: [1.0; SMA_COUNT],
+            requested: [duty; SMA_COUNT],
+            limited: 0,
+            faults: 0,
+        })
+    }
+
+    #[test]
+    fn an_answer_logged_before_its_sample_still_counts() {
+        let session = Session {
+            start_mono_ns: 0,
+            start_unix_ns: 0,
+            pid: 1,
+            namespace: "t".into(),
+            writer: "test".into(),
+            config_toml: String::new(),
+        };
+        let mut log = LogWriter::create(Vec::new(), &session).unwrap();
+        // In order, then an answer drained before its sample, then in order.
+        for (i, sample) in [
+            sensor(0),
+            answer(0, 0.25),
+            answer(1, 0.5),
+            sensor(1),
+            sensor(2),
+            answer(2, 0.75),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            log.write_sample(i as u64, sample).unwrap();
+        }
+        let path =
+            std::env::temp_dir().join(format!("horton-recording-{}.hlog", std::process::id()));
+        std::fs::write(&path, log.into_inner()).unwrap();
+        let spans = [Span {
+            wire: 3,
+            start_ns: 0,
+            end_ns: u64::MAX,
+        }];
+        let got = series(&path, &spans).unwrap();
+        let _ = std::fs::remove_file(&path);
+        assert_eq!(got.len(), 1);
+        assert_eq!(got[0].series.reading_c, vec![30.0, 31.0, 32.0]);
+        assert_eq!(got[0].series.duty, vec![0.25, 0.5, 0.75]);
+    }
 }
