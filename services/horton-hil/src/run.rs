@@ -562,16 +562,14 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
         // 6. The port opened: the board resets (DTR) before anything the
         // opener sent arrives; what the old boot had not yet shifted out is
         // lost with it. Then bytes out to the pty, bytes in to the UART.
-        if port_opens.as_ref().is_some_and(|w| w.take() > 0) {
-            reset_on_open(
-                &mut mcu,
-                &mut out_bytes,
-                &mut out_due,
-                &mut stepper,
-                slice_end_ns,
-            );
-            resets_on_open += 1;
-        }
+        resets_on_open += u64::from(reset_if_port_opened(
+            port_opens.as_ref(),
+            &mut mcu,
+            &mut out_bytes,
+            &mut out_due,
+            &mut stepper,
+            slice_end_ns,
+        ));
         scratch.clear();
         while let Some(&(b, due)) = out_due.front() {
             if due > target {
@@ -614,16 +612,14 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
             if let Wait::HangUp = pty.wait(wait_ns, true) {
                 pty.wait(1_000_000, false);
             }
-            if port_opens.as_ref().is_some_and(|w| w.take() > 0) {
-                reset_on_open(
-                    &mut mcu,
-                    &mut out_bytes,
-                    &mut out_due,
-                    &mut stepper,
-                    slice_end_ns,
-                );
-                resets_on_open += 1;
-            }
+            resets_on_open += u64::from(reset_if_port_opened(
+                port_opens.as_ref(),
+                &mut mcu,
+                &mut out_bytes,
+                &mut out_due,
+                &mut stepper,
+                slice_end_ns,
+            ));
         }
         while let Some(&b) = in_queue.front() {
             if !mcu.uart_ready() {
@@ -747,16 +743,20 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
     Ok(())
 }
 
-/// The board's reset when a host opens the port (DTR): what the old boot
-/// had not yet shifted out is lost with it, and a lockstep run's exchange
-/// starts over.
-fn reset_on_open(
+/// The board's reset when a host has opened the port (DTR) since the last
+/// look: what the old boot had not yet shifted out is lost with it, and a
+/// lockstep run's exchange starts over. Whether it reset.
+fn reset_if_port_opened(
+    port_opens: Option<&PortOpens>,
     mcu: &mut Mcu,
     out_bytes: &mut Vec<(u8, u64)>,
     out_due: &mut VecDeque<(u8, u64)>,
     stepper: &mut Option<Stepper>,
     at_ns: u64,
-) {
+) -> bool {
+    if port_opens.is_none_or(|w| w.take() == 0) {
+        return false;
+    }
     mcu.external_reset();
     mcu.take_uart(out_bytes);
     out_bytes.clear();
@@ -768,6 +768,7 @@ fn reset_on_open(
         "horton-hil: the port was opened: the board resets (DTR) at MCU t = {:.3} s",
         at_ns as f64 * 1e-9
     );
+    true
 }
 
 type Writer = (

@@ -122,7 +122,6 @@ impl Answers {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use horton_protocol::onboard::{ModelFrame, WireBound};
     use horton_protocol::{
         CommandFrame, Hello, PROTOCOL_VERSION, SensorFrame, WireFrame, write_wire_with_version,
     };
@@ -152,16 +151,7 @@ mod tests {
 
     fn model() -> Vec<u8> {
         wire(
-            &HostFrame::Model(Box::new(ModelFrame {
-                horizon_ms: 20,
-                wires: [WireBound {
-                    switch_c: 25.0,
-                    hot_k0: 20.0,
-                    hot_k1: 0.25,
-                    cold_k0: 30.0,
-                    cold_k1: 0.5,
-                }; 10],
-            })),
+            &HostFrame::Model(Box::new(crate::onboard::tests::model())),
             V2,
         )
     }

@@ -128,13 +128,14 @@ impl OnboardGate {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use horton_protocol::WireBound;
 
     const MS: u64 = 1_000_000;
 
-    fn model() -> ModelFrame {
+    /// A model frame for tests (also services/horton-sim/src/lockstep.rs's).
+    pub(crate) fn model() -> ModelFrame {
         // u_max = 20 - 0.25 T above 25 C: 0 at 80 C, 0.25 at 79 C.
         ModelFrame {
             horizon_ms: 20,
