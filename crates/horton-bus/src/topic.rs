@@ -16,6 +16,11 @@ use std::cell::Cell;
 use std::fmt::Debug;
 use std::marker::PhantomData;
 
+/// The highest event id a topic's event service carries: the stack and the
+/// Python controller notify with iceoryx2's default id, 0; three more are
+/// room for a tool that labels its notifications.
+const EVENT_ID_MAX: usize = 3;
+
 /// A sample type and the topic that carries it.
 pub trait TopicSample: Debug + Copy + ZeroCopySend + 'static {
     const TOPIC: Topic;
@@ -70,6 +75,11 @@ impl<T: TopicSample> TopicHandle<T> {
         let event = node
             .service_builder(&service_name)
             .event()
+            // Every notification is event id 0. A listener's drain clears one
+            // counter per possible id (iceoryx2's default allows 256), and it
+            // drains at every wake-up: that loop was most of the supervisor's
+            // own CPU. Opening a service made with more ids still works.
+            .event_id_max_value(EVENT_ID_MAX)
             .max_notifiers(s.max_publishers.max(4) + 4)
             .max_listeners(s.max_subscribers)
             .max_nodes(s.max_nodes)

@@ -199,11 +199,18 @@ impl Clock {
         self.u64_at(OFF_NOW).load(Ordering::SeqCst) != 0
     }
 
-    /// The simulator moves the time (never back) and wakes every waiter.
+    /// The simulator moves the time (never back). It wakes the waiters only
+    /// when a ready participant's deadline is due by then: a participant
+    /// sleeps through the steps before its deadline instead of waking at
+    /// every one for nothing (its slot says when it must wake). A
+    /// participant not ready yet waits in slices of wall time, and so sees
+    /// the time move at the end of one.
     pub fn set_now(&self, t_ns: u64) {
         self.u64_at(OFF_NOW).fetch_max(t_ns, Ordering::SeqCst);
         self.u32_at(OFF_GENERATION).fetch_add(1, Ordering::SeqCst);
-        futex_wake(self.u32_at(OFF_GENERATION));
+        if self.earliest_due_ns() <= t_ns {
+            futex_wake(self.u32_at(OFF_GENERATION));
+        }
     }
 
     /// Where the simulator stops moving the time (the launcher's `--duration`).
@@ -479,6 +486,52 @@ mod tests {
         let t = real_monotonic_ns();
         part.wait_generation(g, 5_000_000_000);
         assert!(real_monotonic_ns() - t < 1_000_000_000);
+    }
+
+    #[test]
+    fn a_participant_sleeps_through_steps_before_its_deadline_and_wakes_at_it() {
+        let path = temp("due");
+        let sim = Clock::create(&path, NO_LIMIT, Slot::Trajectory.bit()).unwrap();
+        let part = Clock::open(&path).unwrap();
+        sim.set_now(EPOCH_NS);
+        part.report(Slot::Trajectory, EPOCH_NS + 20);
+        let seen = part.generation();
+        let (tid_tx, tid_rx) = std::sync::mpsc::channel();
+        let sleeper = std::thread::spawn(move || {
+            // SAFETY: gettid has no preconditions.
+            tid_tx.send(unsafe { libc::gettid() }).unwrap();
+            let t = real_monotonic_ns();
+            part.wait_generation(seen, 10_000_000_000);
+            real_monotonic_ns() - t
+        });
+        // Step only once the participant sleeps (else the wait sees the
+        // moved generation and returns at once, as it must).
+        let tid = tid_rx.recv().unwrap();
+        let stat = format!("/proc/self/task/{tid}/stat");
+        let asleep_by = real_monotonic_ns() + 5_000_000_000;
+        while !std::fs::read_to_string(&stat).is_ok_and(|s| {
+            s.rsplit(')')
+                .next()
+                .is_some_and(|r| r.trim_start().starts_with('S'))
+        }) {
+            assert!(
+                real_monotonic_ns() < asleep_by,
+                "the participant thread never went to sleep"
+            );
+            std::thread::yield_now();
+        }
+        sim.set_now(EPOCH_NS + 10);
+        std::thread::sleep(std::time::Duration::from_millis(300));
+        assert!(
+            !sleeper.is_finished(),
+            "a step before the deadline woke the participant"
+        );
+        sim.set_now(EPOCH_NS + 20);
+        let waited = sleeper.join().unwrap();
+        assert!(
+            waited < 5_000_000_000,
+            "the step reaching the deadline did not wake the participant ({waited} ns)"
+        );
     }
 
     #[test]

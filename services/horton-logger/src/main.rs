@@ -155,18 +155,12 @@ fn run(args: Args, loaded: horton_config::ServiceConfig) -> Result<(), String> {
     };
     let waiter = Waiter::new().map_err(bus_err)?;
     let batch = batch_interval(buffer, config.robot.period_s());
-    // The sensor samples wake it. Lockstep: simulated time may run many
-    // times faster than the wall clock, so no wall-clock timer bounds what
-    // queues up meanwhile: every topic wakes it there.
-    let mut _attached = vec![waiter.attach(&inputs.sensor).map_err(bus_err)?];
+    // The sensor samples wake it, in lockstep too: between two sensor
+    // samples each topic queues about one period's samples, however fast
+    // simulated time runs, far below the buffer (and a loss would be
+    // counted as a gap, not hidden).
+    let _attached = [waiter.attach(&inputs.sensor).map_err(bus_err)?];
     if let Some(clock) = horton_bus::lockstep::global() {
-        _attached.extend([
-            waiter.attach(&inputs.setpoint).map_err(bus_err)?,
-            waiter.attach(&inputs.pose_cmd).map_err(bus_err)?,
-            waiter.attach(&inputs.safe_cmd).map_err(bus_err)?,
-            waiter.attach(&inputs.driver_stats).map_err(bus_err)?,
-            waiter.attach(&inputs.supervisor_state).map_err(bus_err)?,
-        ]);
         // The run starts only once every topic is subscribed here
         // (docs/ARCHITECTURE.md section 11), so no early sample is missed.
         clock.report(

@@ -1,9 +1,11 @@
 //! Appending the ground truth to `<log-dir>/sim_truth.csv`: the header once,
 //! a newline first after a torn row, then rows in chunks of ~50 ms.
 //!
-//! A writer thread does the writes: on this kind of machine a write of a few
-//! KiB to the page cache now and then blocks for tens of milliseconds, which
-//! the robot's 1 ms loop cannot afford. Each chunk holds whole rows, so the
+//! A writer thread formats and writes: on this kind of machine a write of a
+//! few KiB to the page cache now and then blocks for tens of milliseconds,
+//! which the robot's 1 ms loop cannot afford, and formatting the numbers was
+//! a tenth of the simulator's time in a lockstep run, on the path every
+//! step waits for. Each chunk holds whole rows, so the
 //! file only ends inside a row after a crash (the reader skips that row); a
 //! SIGKILL loses at most the last chunk.
 
@@ -17,14 +19,16 @@ use std::thread::JoinHandle;
 use horton_sim::truth::{self, AppendStart, TruthRow};
 
 const CHUNK_EVERY_NS: u64 = 50_000_000;
+/// Rows a chunk usually holds (50 ms at 1 kHz), to size its buffers.
+const CHUNK_ROWS: usize = 64;
 
 pub struct TruthFile {
     path: PathBuf,
-    chunk: String,
+    chunk: Vec<TruthRow>,
     last_send_ns: u64,
     rows: u64,
     start: AppendStart,
-    to_writer: Option<Sender<String>>,
+    to_writer: Option<Sender<Vec<TruthRow>>>,
     writer: Option<JoinHandle<io::Result<()>>>,
 }
 
@@ -52,18 +56,23 @@ impl TruthFile {
             AppendStart::NewLine => writeln!(file)?,
             AppendStart::Continue => {}
         }
-        let (to_writer, chunks) = mpsc::channel::<String>();
+        let (to_writer, chunks) = mpsc::channel::<Vec<TruthRow>>();
         let writer = std::thread::Builder::new()
             .name("truth-writer".into())
             .spawn(move || {
+                let mut text = String::with_capacity(CHUNK_ROWS * 256);
                 for chunk in chunks {
-                    file.write_all(chunk.as_bytes())?;
+                    text.clear();
+                    for row in &chunk {
+                        truth::format_row(row, &mut text);
+                    }
+                    file.write_all(text.as_bytes())?;
                 }
                 Ok(())
             })?;
         let me = Self {
             path: path.to_path_buf(),
-            chunk: String::with_capacity(64 * 1024),
+            chunk: Vec::with_capacity(CHUNK_ROWS),
             last_send_ns: now_ns,
             rows: 0,
             start,
@@ -84,10 +93,8 @@ impl TruthFile {
     }
 
     pub fn write_rows(&mut self, rows: &[TruthRow]) {
-        for r in rows {
-            truth::format_row(r, &mut self.chunk);
-            self.rows += 1;
-        }
+        self.chunk.extend_from_slice(rows);
+        self.rows += rows.len() as u64;
     }
 
     /// Hands the rows so far to the writer every ~50 ms. `Err` when the
@@ -117,7 +124,7 @@ impl TruthFile {
         if self.chunk.is_empty() {
             return Ok(());
         }
-        let chunk = std::mem::replace(&mut self.chunk, String::with_capacity(64 * 1024));
+        let chunk = std::mem::replace(&mut self.chunk, Vec::with_capacity(CHUNK_ROWS));
         match &self.to_writer {
             Some(tx) if tx.send(chunk).is_ok() => Ok(()),
             // The writer stopped: its result says why.
