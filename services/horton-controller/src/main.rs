@@ -60,8 +60,10 @@ fn run(loaded: horton_config::ServiceConfig) -> Result<(), String> {
     let safe_sub = bus.subscriber::<SafeCommand>(4).map_err(e)?;
     let waiter = Waiter::new().map_err(e)?;
     let _a = waiter.attach(&sensor_sub).map_err(e)?;
-    // Lockstep: wake on the first setpoint too, so the run starts promptly.
-    let _b = match horton_bus::lockstep::global() {
+    // Lockstep: wake on setpoints too until the first, so the run starts
+    // promptly; then only the samples (a setpoint wake-up in the run would
+    // do nothing but cost a wake-up: the sample's wake-up reads it).
+    let mut setpoint_wake = match horton_bus::lockstep::global() {
         Some(_) => Some(waiter.attach(&setpoint_sub).map_err(e)?),
         None => None,
     };
@@ -92,6 +94,7 @@ fn run(loaded: horton_config::ServiceConfig) -> Result<(), String> {
             {
                 clock.report(horton_bus::lockstep::Slot::Controller, u64::MAX);
             }
+            drop(setpoint_wake.take());
         }
         // The supervisor's answer to our last command: what the wires really got.
         safe_sub
