@@ -159,7 +159,7 @@ fn run(args: Args, loaded: horton_config::ServiceConfig) -> Result<(), String> {
     // samples each topic queues about one period's samples, however fast
     // simulated time runs, far below the buffer (and a loss would be
     // counted as a gap, not hidden).
-    let _attached = [waiter.attach(&inputs.sensor).map_err(bus_err)?];
+    let _attached = waiter.attach(&inputs.sensor).map_err(bus_err)?;
     if let Some(clock) = horton_bus::lockstep::global() {
         // The run starts only once every topic is subscribed here
         // (docs/ARCHITECTURE.md section 11), so no early sample is missed.
