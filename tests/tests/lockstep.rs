@@ -1,9 +1,13 @@
 //! `horton up --lockstep` (docs/ARCHITECTURE.md section 11): the real
 //! processes on the simulator's virtual clock. Two runs of the same scenario
 //! with the same seed write the same ground truth byte for byte; it stays at
-//! or below T_max; the run takes less wall time than it simulates; and a
+//! or below T_max; the recording holds one setpoint per trajectory instant,
+//! as a punctual player publishes; the run takes less wall time than it simulates; and a
 //! config without the simulator is refused before anything starts.
 
+use horton_bus::lockstep::EPOCH_NS;
+use horton_log::Sample;
+use horton_msgs::Setpoint;
 use horton_system_tests::*;
 use std::time::{Duration, Instant};
 
@@ -12,6 +16,7 @@ use std::time::{Duration, Instant};
 const SIMULATED_S: f64 = 20.0;
 
 struct Run {
+    log_dir: std::path::PathBuf,
     truth: Vec<u8>,
     rows: Vec<TruthRow>,
     /// The launcher's own figure for the run phase (clock start to end).
@@ -69,6 +74,7 @@ fn lockstep_run(tag: &str) -> Run {
     let truth = std::fs::read(&path).expect("sim_truth.csv");
     let rows = truth::read(&path).expect("ground truth parses");
     Run {
+        log_dir,
         truth,
         rows,
         run_wall_s,
@@ -147,6 +153,49 @@ fn lockstep_is_deterministic_safe_and_faster_than_real_time() {
         limited.contains("S1-"),
         "S1- should be held at its bound: {limited}"
     );
+
+    // The trajectory player serves its instants at the simulator's steps
+    // (no step of their own), yet the recording holds what a punctual
+    // player publishes: one setpoint per 20-ms instant from simulated 0,
+    // none missing or twice, each stamped with its instant and holding the
+    // trajectory there.
+    let loaded = horton_config::load(&config).expect("the test config loads");
+    let trajectory = loaded.trajectory().expect("the trajectory builds");
+    let period_ns = (1e9 / loaded.trajectory.rate_hz) as u64;
+    let setpoints: Vec<Setpoint> = LogData::of_run(&a.log_dir)
+        .samples
+        .iter()
+        .filter_map(|(_, s)| match s {
+            Sample::Setpoint(p) if p.stamp_ns >= EPOCH_NS => Some(*p),
+            _ => None,
+        })
+        .collect();
+    let off_grid = setpoints
+        .iter()
+        .enumerate()
+        .find(|&(k, p)| p.stamp_ns - EPOCH_NS != k as u64 * period_ns);
+    if let Some((k, p)) = off_grid {
+        panic!(
+            "setpoint {k} after the start is stamped {} ns after it, not {} ns: the \
+             setpoints are not one per {period_ns}-ns instant",
+            p.stamp_ns - EPOCH_NS,
+            k as u64 * period_ns
+        );
+    }
+    assert!(
+        setpoints.len() as f64 >= SIMULATED_S * loaded.trajectory.rate_hz - 1.0,
+        "{} setpoints recorded in {SIMULATED_S} simulated s",
+        setpoints.len()
+    );
+    for p in &setpoints {
+        // The player's own arithmetic, so that the f32s match bit for bit.
+        let t_s = (p.stamp_ns - EPOCH_NS) as f64 / 1e9;
+        let expected = trajectory.at(t_s).map(|a| a as f32);
+        assert_eq!(
+            p.angle_deg, expected,
+            "the setpoint stamped {t_s:.3} s does not hold the trajectory there"
+        );
+    }
 
     // Lockstep's point: the run takes less wall time than it simulates.
     for run in [&a, &b] {

@@ -10,9 +10,11 @@
 mod mapping;
 mod piaw;
 mod pose;
+mod schedule;
 mod trajectory;
 
 pub use mapping::{antagonistic, antagonistic_pair, applied_mu};
 pub use piaw::{Piaw, PiawGains, PiawOutput, sat};
 pub use pose::{AntiWindupSource, PoseController};
+pub use schedule::{CATCH_UP_NS, PublishGrid};
 pub use trajectory::{Trajectory, Waypoint};

@@ -15,7 +15,8 @@
 //! `generation` (the time moved: participants wake) and `ack` (a participant
 //! updated its slot: the simulator wakes). A participant with timed work
 //! (the trajectory player) keeps its next deadline in a slot, and the
-//! simulator does not move the time past a deadline it has not served.
+//! simulator hands the host the robot's bytes of a step at or past a
+//! deadline only once that deadline is served.
 
 use std::fs::OpenOptions;
 use std::io;

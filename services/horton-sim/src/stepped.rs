@@ -6,9 +6,12 @@
 //! still); while a sensor frame that reached the host awaits its command
 //! (or a protocol-2 hello its model frame), wait for it (wall time, at most
 //! `ANSWER_GRACE_NS`); then move the clock to the robot's next wake-up (or
-//! a participant's deadline, or the run's end), let the participants due by
-//! then serve it, and only then hand the robot's bytes to the host. Bytes take their wire time in simulated time;
-//! nothing sleeps for it.
+//! the run's end), let the participants due by then serve their deadlines
+//! (the trajectory player's setpoints carry their own instants, so serving
+//! one at the next step publishes what a punctual player would have; a step
+//! of its own for each cost a third of the run's steps), and only then hand
+//! the robot's bytes to the host. Bytes take their wire time in simulated
+//! time; nothing sleeps for it.
 
 use horton_lockstep::{Clock, EPOCH_NS, NO_LIMIT, Readiness, real_monotonic_ns};
 use horton_protocol::DELIMITER;
@@ -125,16 +128,18 @@ pub fn run(
             continue;
         }
 
-        // 3. Move the clock; the participants due by then serve it first.
-        let due = participant_due(clock, given_up_due);
+        // 3. Move the clock to the robot's next wake-up: the participants
+        //    due by then serve it (the trajectory player publishes the
+        //    instants it passed, stamped as their own) while the robot
+        //    runs to it, and its bytes go out once they have.
         let t = robot
             .next_wake_ns()
-            .min(due)
             .min(until)
             .min(now + STEP_MAX_NS)
             .max(now);
         clock.set_now(t);
         steps += 1;
+        robot.advance_to(t, out);
         let behind_since = real_monotonic_ns();
         loop {
             let seen = clock.ack();
@@ -158,7 +163,6 @@ pub fn run(
             }
             clock.wait_ack(seen, SLICE_NS);
         }
-        robot.advance_to(t, out);
         answers.on_tx(&out.tx);
         sim.emit(out);
         sim.housekeeping(t, robot);

@@ -1,10 +1,12 @@
 //! horton-trajectory: publishes the configured piecewise-linear setpoint
 //! trajectory at `trajectory.rate_hz`. Time runs from the run's start
-//! (`$HORTON_RUN_START_NS`), so a restarted player picks up where the run is.
+//! (`$HORTON_RUN_START_NS`), so a restarted player picks up where the run is,
+//! on the run's phase (crates/horton-control/src/schedule.rs).
 
 use clap::Parser;
 use horton_bus::lockstep::Slot;
 use horton_bus::{Bus, Waiter, Wake, monotonic_ns, run_start_ns};
+use horton_control::PublishGrid;
 use horton_msgs::Setpoint;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -69,32 +71,29 @@ fn run(loaded: horton_config::ServiceConfig) -> Result<(), String> {
         config.trajectory.rate_hz
     );
     let mut seq = 0u64;
-    let mut next_ns = monotonic_ns();
+    // Instants on the run's phase, each stamped as its own: a late wake-up
+    // (a lockstep step) publishes what a punctual one would have.
+    let mut grid = PublishGrid::new(start_ns, period_ns, monotonic_ns());
     let lockstep = horton_bus::lockstep::global();
     // Installs the signal handlers the lockstep sleep below relies on.
     let _ = horton_bus::termination_requested();
     loop {
         // Read before "now": a clock step after it ends the sleep at once.
         let generation = lockstep.map_or(0, |c| c.generation());
-        let now = monotonic_ns();
-        if now >= next_ns {
-            let t_s = now.saturating_sub(start_ns) as f64 / 1e9;
+        for instant_ns in grid.due(monotonic_ns()) {
+            let t_s = instant_ns.saturating_sub(start_ns) as f64 / 1e9;
             let angle = trajectory.at(t_s);
             publisher
                 .send(Setpoint {
                     seq,
-                    stamp_ns: now,
+                    stamp_ns: instant_ns,
                     angle_deg: angle.map(|a| a as f32),
                     _pad: 0,
                 })
                 .map_err(e)?;
             seq += 1;
-            // Keep the rate without drifting; after a stall, skip what was missed.
-            next_ns += period_ns;
-            if next_ns <= now {
-                next_ns = now + period_ns;
-            }
         }
+        let next_ns = grid.next_ns();
         let sleep = Duration::from_nanos(next_ns.saturating_sub(monotonic_ns()));
         if let Some(clock) = lockstep {
             // Lockstep: tell the simulator the next deadline, then sleep
