@@ -16,6 +16,7 @@ use std::time::{Duration, Instant};
 const SIMULATED_S: f64 = 20.0;
 
 struct Run {
+    config: std::path::PathBuf,
     log_dir: std::path::PathBuf,
     truth: Vec<u8>,
     rows: Vec<TruthRow>,
@@ -74,6 +75,7 @@ fn lockstep_run(tag: &str) -> Run {
     let truth = std::fs::read(&path).expect("sim_truth.csv");
     let rows = truth::read(&path).expect("ground truth parses");
     Run {
+        config,
         log_dir,
         truth,
         rows,
@@ -159,7 +161,7 @@ fn lockstep_is_deterministic_safe_and_faster_than_real_time() {
     // player publishes: one setpoint per 20-ms instant from simulated 0,
     // none missing or twice, each stamped with its instant and holding the
     // trajectory there.
-    let loaded = horton_config::load(&config).expect("the test config loads");
+    let loaded = horton_config::load(&a.config).expect("run a's config loads");
     let trajectory = loaded.trajectory().expect("the trajectory builds");
     let period_ns = (1e9 / loaded.trajectory.rate_hz) as u64;
     let setpoints: Vec<Setpoint> = LogData::of_run(&a.log_dir)
@@ -175,16 +177,22 @@ fn lockstep_is_deterministic_safe_and_faster_than_real_time() {
         .enumerate()
         .find(|&(k, p)| p.stamp_ns - EPOCH_NS != k as u64 * period_ns);
     if let Some((k, p)) = off_grid {
+        let previous = match k {
+            0 => "none (it is the first)".to_string(),
+            _ => format!("{} ns", setpoints[k - 1].stamp_ns - EPOCH_NS),
+        };
         panic!(
-            "setpoint {k} after the start is stamped {} ns after it, not {} ns: the \
-             setpoints are not one per {period_ns}-ns instant",
+            "setpoint {k} after the start is stamped {} ns after it, not {} ns (the one \
+             before: {previous}): the setpoints are not one per {period_ns}-ns instant \
+             (a stamp off the instants, one missing, or one twice)",
             p.stamp_ns - EPOCH_NS,
             k as u64 * period_ns
         );
     }
+    let expected_setpoints = (SIMULATED_S * loaded.trajectory.rate_hz) as usize;
     assert!(
-        setpoints.len() as f64 >= SIMULATED_S * loaded.trajectory.rate_hz - 1.0,
-        "{} setpoints recorded in {SIMULATED_S} simulated s",
+        setpoints.len() >= expected_setpoints,
+        "{} setpoints recorded in {SIMULATED_S} simulated s, expected at least {expected_setpoints}",
         setpoints.len()
     );
     for p in &setpoints {

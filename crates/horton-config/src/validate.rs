@@ -48,6 +48,10 @@ pub fn refuse_non_finite(table: &toml::Table, file: &Path) -> Result<(), ConfigE
     Ok(())
 }
 
+/// The setpoint rates `trajectory.rate_hz` may take.
+const TRAJECTORY_RATE_MIN_HZ: f64 = 0.001;
+const TRAJECTORY_RATE_MAX_HZ: f64 = 1000.0;
+
 fn positive(file: &Path, key: &str, x: f64) -> Result<(), ConfigError> {
     if x > 0.0 {
         Ok(())
@@ -256,7 +260,19 @@ pub fn check(c: &Config, file: &Path) -> Result<(), ConfigError> {
     }
 
     let t = &c.trajectory;
-    positive(file, "trajectory.rate_hz", t.rate_hz)?;
+    // Slower than one setpoint per 1000 s or faster than 1 kHz (the fastest
+    // robot period) is a typo, and past either end the player's instants
+    // overflow or burst (crates/horton-control/src/publish_grid.rs).
+    if !(TRAJECTORY_RATE_MIN_HZ..=TRAJECTORY_RATE_MAX_HZ).contains(&t.rate_hz) {
+        return Err(key_error(
+            file,
+            "trajectory.rate_hz",
+            format!(
+                "must be between {TRAJECTORY_RATE_MIN_HZ} and {TRAJECTORY_RATE_MAX_HZ} Hz, got {}",
+                t.rate_hz
+            ),
+        ));
+    }
     if t.waypoint.is_empty() {
         return Err(key_error(
             file,

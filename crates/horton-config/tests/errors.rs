@@ -144,6 +144,18 @@ fn negative_controller_gains_are_refused_naming_key_and_limb() {
 }
 
 #[test]
+fn a_setpoint_rate_outside_0_001_to_1000_hz_is_refused_with_the_key() {
+    for bad in ["0.0", "0.0001", "2000.0", "-50.0"] {
+        let e = broken(|t| t.replacen("rate_hz = 50.0", &format!("rate_hz = {bad}"), 1));
+        let msg = e.to_string();
+        assert_eq!(e.key(), Some("trajectory.rate_hz"), "{msg}");
+        assert!(msg.contains("between 0.001 and 1000 Hz"), "{msg}");
+    }
+    let text = default_text().replacen("rate_hz = 50.0", "rate_hz = 1000.0", 1);
+    parse(&text, Path::new("ok.toml")).unwrap();
+}
+
+#[test]
 fn a_period_shorter_than_a_sensor_frame_on_the_wire_is_refused() {
     let e = broken(|t| t.replacen("period_ms = 10 ", "period_ms = 1 ", 1));
     let msg = e.to_string();

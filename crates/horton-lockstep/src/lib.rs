@@ -34,6 +34,9 @@ pub const EPOCH_NS: u64 = 10_000_000_000_000;
 pub const PRERUN_SPAN_NS: u64 = 1_000_000_000_000;
 /// No limit on how far the simulator may move the time.
 pub const NO_LIMIT: u64 = u64::MAX;
+/// The longest step the time mover takes (the simulator's truth file and
+/// link monitor run per step; a participant's catch-up must cover it).
+pub const STEP_MAX_NS: u64 = 50_000_000;
 
 const MAGIC: u64 = u64::from_le_bytes(*b"HRTNLCK1");
 const PAGE: usize = 4096;

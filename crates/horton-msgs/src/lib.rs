@@ -77,6 +77,9 @@ pub struct SensorSample {
 #[repr(C)]
 pub struct Setpoint {
     pub seq: u64,
+    /// The trajectory instant it holds (the player's publish grid,
+    /// `crates/horton-control/src/publish_grid.rs`), at or a little before
+    /// its publication.
     pub stamp_ns: u64,
     pub angle_deg: [f32; LIMB_COUNT],
     pub _pad: u32,

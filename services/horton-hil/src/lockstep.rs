@@ -11,9 +11,11 @@
 //! wire time on the MCU's own UART. What only real time shows (the host's
 //! own latency, a harness falling behind) stays with the real-time runs.
 //!
-//! The same rules as horton-sim's (services/horton-sim/src/stepped.rs), the
-//! same graces: a stalled service costs at most 1 s of wall time per frame,
-//! counted and said.
+//! The rules of horton-sim's (services/horton-sim/src/stepped.rs) for the
+//! answers, and the same graces: a stalled service costs at most 1 s of wall
+//! time per frame, counted and said. Unlike horton-sim it never runs a slice
+//! past a participant's deadline (slices are 0.5 ms), so the trajectory
+//! player serves each instant at its time.
 
 use horton_lockstep::{CLOCK_ENV, Clock, EPOCH_NS, NO_LIMIT, Readiness, real_monotonic_ns};
 use horton_sim::lockstep::Answers;

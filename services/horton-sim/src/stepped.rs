@@ -8,12 +8,11 @@
 //! `ANSWER_GRACE_NS`); then move the clock to the robot's next wake-up (or
 //! the run's end), let the participants due by then serve their deadlines
 //! (the trajectory player's setpoints carry their own instants, so serving
-//! one at the next step publishes what a punctual player would have; a step
-//! of its own for each cost a third of the run's steps), and only then hand
-//! the robot's bytes to the host. Bytes take their wire time in simulated
-//! time; nothing sleeps for it.
+//! one at the next step publishes what a punctual player would have), and
+//! only then hand the robot's bytes to the host. Bytes take their wire time
+//! in simulated time; nothing sleeps for it.
 
-use horton_lockstep::{Clock, EPOCH_NS, NO_LIMIT, Readiness, real_monotonic_ns};
+use horton_lockstep::{Clock, EPOCH_NS, NO_LIMIT, Readiness, STEP_MAX_NS, real_monotonic_ns};
 use horton_protocol::DELIMITER;
 use horton_sim::lockstep::Answers;
 use horton_sim::{Outbox, Robot};
@@ -31,8 +30,6 @@ const FIRST_FRAME_GRACE_NS: u64 = 10_000_000_000;
 const PARTICIPANT_GRACE_NS: u64 = 1_000_000_000;
 /// How long the processes may take to become ready before the run starts anyway.
 const READY_GRACE_NS: u64 = 30_000_000_000;
-/// The longest step of the clock (the truth file and link monitor run per step).
-const STEP_MAX_NS: u64 = 50_000_000;
 /// The slice of wall time a wait sleeps before it looks at signals again.
 const SLICE_NS: u64 = 20_000_000;
 
@@ -128,10 +125,10 @@ pub fn run(
             continue;
         }
 
-        // 3. Move the clock to the robot's next wake-up: the participants
-        //    due by then serve it (the trajectory player publishes the
-        //    instants it passed, stamped as their own) while the robot
-        //    runs to it, and its bytes go out once they have.
+        // 3. Move the clock to the robot's next wake-up. While the robot
+        //    runs to it, the participants serve their deadlines up to it
+        //    (the trajectory player publishes the instants it passed,
+        //    stamped as their own); the robot's bytes go out once they have.
         let t = robot
             .next_wake_ns()
             .min(until)

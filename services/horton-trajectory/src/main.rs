@@ -1,7 +1,7 @@
 //! horton-trajectory: publishes the configured piecewise-linear setpoint
 //! trajectory at `trajectory.rate_hz`. Time runs from the run's start
 //! (`$HORTON_RUN_START_NS`), so a restarted player picks up where the run is,
-//! on the run's phase (crates/horton-control/src/schedule.rs).
+//! on the run's phase (crates/horton-control/src/publish_grid.rs).
 
 use clap::Parser;
 use horton_bus::lockstep::Slot;
@@ -14,6 +14,8 @@ use std::time::Duration;
 
 /// In a lockstep run, the longest sleep (wall time) before looking at signals.
 const LOCKSTEP_SLICE_NS: u64 = 20_000_000;
+// A lockstep step serves every instant it passed only if the catch-up spans it.
+const _: () = assert!(horton_bus::lockstep::STEP_MAX_NS <= horton_control::CATCH_UP_NS);
 
 #[derive(Parser)]
 #[command(
