@@ -2,7 +2,7 @@
 //! which command answered which sample, and when.
 
 use horton_log::{Entry, LogReader, Record, RecordedSafeCommand, Sample, Session};
-use horton_msgs::{DriverStats, SensorSample};
+use horton_msgs::{DriverStats, SensorSample, Setpoint};
 use std::path::Path;
 
 /// What the logger recorded, in file order.
@@ -58,6 +58,13 @@ impl LogData {
     pub fn sensors(&self) -> impl Iterator<Item = &SensorSample> {
         self.samples.iter().filter_map(|(_, s)| match s {
             Sample::Sensor(c) => Some(c),
+            _ => None,
+        })
+    }
+
+    pub fn setpoints(&self) -> impl Iterator<Item = &Setpoint> {
+        self.samples.iter().filter_map(|(_, s)| match s {
+            Sample::Setpoint(p) => Some(p),
             _ => None,
         })
     }

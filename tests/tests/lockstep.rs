@@ -6,7 +6,6 @@
 //! config without the simulator is refused before anything starts.
 
 use horton_bus::lockstep::EPOCH_NS;
-use horton_log::Sample;
 use horton_msgs::Setpoint;
 use horton_system_tests::*;
 use std::time::{Duration, Instant};
@@ -163,14 +162,11 @@ fn lockstep_is_deterministic_safe_and_faster_than_real_time() {
     // trajectory there.
     let loaded = horton_config::load(&a.config).expect("run a's config loads");
     let trajectory = loaded.trajectory().expect("the trajectory builds");
-    let period_ns = (1e9 / loaded.trajectory.rate_hz) as u64;
+    let period_ns = loaded.trajectory.period_ns();
     let setpoints: Vec<Setpoint> = LogData::of_run(&a.log_dir)
-        .samples
-        .iter()
-        .filter_map(|(_, s)| match s {
-            Sample::Setpoint(p) if p.stamp_ns >= EPOCH_NS => Some(*p),
-            _ => None,
-        })
+        .setpoints()
+        .filter(|p| p.stamp_ns >= EPOCH_NS)
+        .copied()
         .collect();
     let off_grid = setpoints
         .iter()

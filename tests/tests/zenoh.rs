@@ -402,11 +402,7 @@ fn a_remote_python_controller_drives_through_the_bridge_gated_by_the_local_super
             );
         }
     }
-    let markers = log
-        .samples
-        .iter()
-        .filter(|(_, s)| matches!(s, horton_log::Sample::Setpoint(p) if p.seq == MARKER_SEQ))
-        .count();
+    let markers = log.setpoints().filter(|p| p.seq == MARKER_SEQ).count();
     println!("{markers} remote marker setpoints reached the local bus");
     assert!(
         markers >= 5,

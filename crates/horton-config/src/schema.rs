@@ -228,6 +228,13 @@ pub struct TrajectoryConfig {
     pub waypoint: Vec<WaypointConfig>,
 }
 
+impl TrajectoryConfig {
+    /// The time between two setpoints.
+    pub fn period_ns(&self) -> u64 {
+        (1e9 / self.rate_hz) as u64
+    }
+}
+
 fn default_trajectory_rate_hz() -> f64 {
     50.0
 }

@@ -19,8 +19,6 @@ pub const CATCH_UP_NS: u64 = 100_000_000;
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct PublishGrid {
     start_ns: u64,
-    /// The earliest instant at or after 0 ns.
-    phase_ns: u64,
     period_ns: u64,
     next_ns: u64,
 }
@@ -31,11 +29,9 @@ impl PublishGrid {
     /// publishes the latest instant at or before it (on a clock younger
     /// than one period, the first instant, once it comes).
     pub fn new(start_ns: u64, period_ns: u64, now_ns: u64) -> Self {
-        let period_ns = period_ns.max(1);
         let mut grid = Self {
             start_ns,
-            phase_ns: start_ns % period_ns,
-            period_ns,
+            period_ns: period_ns.max(1),
             next_ns: 0,
         };
         grid.next_ns = grid.latest_at_or_before(now_ns);
@@ -72,8 +68,10 @@ impl PublishGrid {
     /// The latest instant at or before `t_ns` (the first instant on a
     /// clock younger than one period, which no running host has).
     fn latest_at_or_before(&self, t_ns: u64) -> u64 {
-        let t_ns = t_ns.max(self.phase_ns);
-        t_ns - (t_ns - self.phase_ns) % self.period_ns
+        // The earliest instant at or after 0 ns.
+        let phase_ns = self.start_ns % self.period_ns;
+        let t_ns = t_ns.max(phase_ns);
+        t_ns - (t_ns - phase_ns) % self.period_ns
     }
 }
 

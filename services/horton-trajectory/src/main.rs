@@ -65,7 +65,7 @@ fn run(loaded: horton_config::ServiceConfig) -> Result<(), String> {
     let waiter = Waiter::new().map_err(e)?;
 
     let start_ns = run_start_ns();
-    let period_ns = (1e9 / config.trajectory.rate_hz) as u64;
+    let period_ns = config.trajectory.period_ns();
     println!(
         "horton-trajectory: namespace {ns}, {} waypoints over {:.1} s at {} Hz",
         config.trajectory.waypoint.len(),
