@@ -19,6 +19,13 @@ pub fn open(path: &str, baud: u32) -> Result<TTYPort, String> {
 }
 
 /// Reads whatever is pending; `Err` when the link is gone.
+///
+/// A read that does not fill `buf` took everything there was, so it is the
+/// last: asking again would poll an empty tty, and on a pseudo-terminal that
+/// poll waits for the kernel worker still finishing the delivery that woke
+/// us (`n_tty_poll` flushes the port's work), which cost the driver a sleep
+/// in four periods of ten. Bytes that come later make the port readable
+/// again and wake the driver's wait.
 pub fn read_available(
     port: &mut TTYPort,
     buf: &mut [u8],
@@ -27,7 +34,12 @@ pub fn read_available(
     loop {
         match port.read(buf) {
             Ok(0) => return Err("the port was closed (end of file)".into()),
-            Ok(n) => on_bytes(&buf[..n]),
+            Ok(n) => {
+                on_bytes(&buf[..n]);
+                if n < buf.len() {
+                    return Ok(());
+                }
+            }
             Err(e)
                 if matches!(
                     e.kind(),
