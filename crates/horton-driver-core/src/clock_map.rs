@@ -13,55 +13,19 @@
 //!
 //! The stamp is `s_i = m_i + L_i` with
 //! `L_i = min over frames j of the last W of robot time (and always the
-//! previous frame) of o_j + d_lo (m_i - m_j)`, where `d_lo <= d` is a
-//! lower bound on the drift: `-r` until the estimate below has anchors
-//! old enough, and never outside `[-r, r]`.
+//! previous frame) of o_j - r (m_i - m_j)`.
 //!
 //! 1. `s_i <= dec_i`: frame i itself is in the minimum.
 //! 2. For every frame b in the window,
-//!    `s_i - h(m_i) <= o_b + d_lo (m_i - m_b) - C - d m_i = w + e_b - (d - d_lo)(m_i - m_b) <= w + e_b`,
-//!    since `d_lo <= d`. So the stamp is never later than the measurement
+//!    `s_i - h(m_i) <= o_b - r (m_i - m_b) - C - d m_i = w + e_b - (r + d)(m_i - m_b) <= w + e_b`,
+//!    since `r + d >= 0`. So the stamp is never later than the measurement
 //!    plus the wire time plus the delay of the least delayed frame of the
 //!    window: when one frame in every W reaches the host within the link's
-//!    declared latency `lambda` (`supervisor.uncertainty.link_latency_s`)
-//!    of its wire time, age = now - stamp never understates the time since
-//!    the arrival the supervisor's horizon budgets for.
-//! 3. It overstates by at most `e_i - e_b + (d - d_lo) W`: with `d_lo = -r`
-//!    (r = 5000 ppm, W = 0.5 s) that is 2.5 ms on a clock without drift,
-//!    which is why the drift is estimated.
-//!
-//! # The drift's lower bound
-//!
-//! Drift anchors: for each second of robot time, the frame of that second
-//! with the least `o - p m` (p below: the least delayed as far as the
-//! estimate can tell; any frame would do for the bound, the least delayed
-//! makes it tight), the last 8 seconds'. (These are not the fault check's
-//! anchors below, which are kept only while the offsets keep to `G`.)
-//!
-//! For a drift anchor a and a frame j after it,
-//! `o_j - o_a = d (m_j - m_a) + e_j - e_a`, so
-//! `d >= (o_j - o_a - e_j) / (m_j - m_a)` as `e_a >= 0`. Point 2's premise
-//! gives a frame g of the window with `e_g <= lambda`, hence
-//! `d >= (o_g - o_a - lambda) / (m_g - m_a) >= min over the window's j of
-//! (o_j - o_a - lambda) / (m_j - m_a) >= D_a`, where `D_a` bounds that
-//! minimum from the window's least offset `N = min o_j - o_a - lambda`
-//! and its span of `m_j - m_a` in `[D_min, D_max]`: `N / D_max` if
-//! `N >= 0`, else `N / D_min`. Then `d_lo = max over the drift anchors of D_a`,
-//! clamped to `[-r, r]` and rounded down, with only those at least
-//! [`DRIFT_SPAN_MIN_NS`] before the window's oldest frame (so `D_min >= 4 W`).
-//!
-//! - The argument holds for offsets with any fixed slope p taken out,
-//!   `o_j - p m_j` (it bounds `d - p`); p is the previous frame's `d_lo`,
-//!   so that the ratio bound loses only `(d - p) W / D_min`, not `d W / D_min`.
-//! - Tight: `d_lo >= d - (e_a + lambda) / D_min` (less that small loss), so
-//!   with anchors 2-8 s old the allowance is a few microseconds per 100 us
-//!   of the anchors' delay, instead of `r W`.
-//! - Premise broken by `eps` (the window's least delayed frame `lambda + eps`
-//!   late): `d_lo <= d + eps / D_min`, so the stamp understates by at most
-//!   `eps (1 + W / D_min) <= 1.25 eps`, where `d_lo = -r` understated by `eps`.
-//! - A clock slow past the bound (`d > r`) is overstated by `(d - r) W`; one
-//!   fast past it (`d < -r`) understated by `(-r - d) W`, as with `d_lo = -r`,
-//!   and caught by the `Ahead` check below.
+//!    declared latency (`supervisor.uncertainty.link_latency_s`) of its
+//!    wire time, age = now - stamp never understates the time since the
+//!    arrival the supervisor's horizon budgets for.
+//! 3. It overstates by at most `e_i - e_b + (r + d) W <= e_i - e_b + 2 r W`:
+//!    with r = 5000 ppm and W = 0.5 s, 2.5 ms on a clock without drift.
 //!
 //! # Faults
 //!
@@ -87,8 +51,8 @@
 //! (a robot just started may deliver its first frames late); the step-back
 //! check holds from the second frame.
 //!
-//! A clock running slow past the bound makes ages overstated (by
-//! `(d - r) W`, above): frames go stale and are answered with zeros,
+//! A clock running slow past the bound makes ages overstated (point 3 with
+//! `d > r` adds `(d - r) W`): frames go stale and are answered with zeros,
 //! which is safe; it shows as stale frames, not as a clock fault.
 
 use std::collections::VecDeque;
@@ -103,10 +67,6 @@ const ANCHORS: usize = 8;
 /// just started), and a check against them would fire falsely. Meanwhile
 /// a stamp is still never later than its decode time.
 pub const WARMUP_NS: u64 = 1_000_000_000;
-/// How far an anchor must lie before the window's oldest frame to bound
-/// the drift (`D_min >= 4 W`): a broken premise then costs at most a
-/// quarter more than it would without the estimate.
-pub const DRIFT_SPAN_MIN_NS: u64 = 4 * WINDOW_NS;
 
 /// Why the robot's clock is not to be trusted.
 #[derive(Debug, Clone, PartialEq)]
@@ -133,150 +93,49 @@ impl std::fmt::Display for ClockFault {
     }
 }
 
-/// Robot time a bucket of the window spans: each minimum over the window
-/// takes a bucket's least offset at the end of its span that is the worse
-/// for the bound, which costs at most `r` times this (25 ns at 5000 ppm)
-/// and keeps the work per frame at most W / BUCKET_NS buckets whatever the
-/// frame rate (at 100 Hz every frame has its own).
-const BUCKET_NS: i128 = 5_000_000;
-
-/// Frames of the window whose robot times lie within [`BUCKET_NS`] of the first's.
-#[derive(Debug, Clone, Copy)]
-struct Bucket {
-    first_m: i128,
-    last_m: i128,
-    least_offset: i128,
-}
-
-impl Bucket {
-    /// A lower bound on `o - slope (m - ref_m)` over the bucket's frames, as
-    /// f64 relative to `ref_o`: `o >= least_offset`, and `slope m` is largest
-    /// at one end of the span.
-    fn least_tilted(&self, slope: f64, ref_m: i128, ref_o: i128) -> f64 {
-        let m = if slope >= 0.0 {
-            self.last_m
-        } else {
-            self.first_m
-        };
-        (self.least_offset - ref_o) as i64 as f64 - slope * (m - ref_m) as i64 as f64
-    }
-}
-
 /// Maps one connection's robot times to host stamps; see the module comment.
 #[derive(Debug, Clone)]
 pub struct ClockMap {
     drift_max: f64,
     jump_max_ns: i128,
-    link_latency_ns: i128,
     last_raw_us: Option<u32>,
     /// The first frame's robot time: unwrapped times count from it.
     first_raw_us: u64,
     /// Unwrapped robot time of the last frame, ns since the first frame.
     robot_ns: i128,
-    /// The window's frames in buckets, oldest first.
-    window: VecDeque<Bucket>,
-    /// The last frame's lower bound on the drift (`d_lo`).
-    drift_lo: f64,
+    /// Frames of the window as (robot ns, o + r m), keys increasing (a
+    /// monotonic queue: its front is the least key).
+    window: VecDeque<(i128, i128)>,
     /// Least o + r m of every frame so far (for the fault check).
     least_key_ever: Option<i128>,
     /// (robot ns, offset) of frames among the least delayed, once a second.
     anchors: VecDeque<(i128, i128)>,
-    /// Drift anchors as (robot ns, offset), oldest first.
-    drift_anchors: VecDeque<(i128, i128)>,
-    /// This second's candidate: (the second's first robot ns, (robot ns, offset)).
-    drift_candidate: Option<(i128, (i128, i128))>,
 }
 
 impl ClockMap {
-    /// `drift_max_ppm` as declared; `jump_max_ns` the forward step
-    /// tolerated; `link_latency_ns` the declared delivery delay (lambda).
-    pub fn new(drift_max_ppm: f64, jump_max_ns: u64, link_latency_ns: u64) -> Self {
+    /// `drift_max_ppm` as declared; `jump_max_ns` the forward step tolerated.
+    pub fn new(drift_max_ppm: f64, jump_max_ns: u64) -> Self {
         Self {
             drift_max: drift_max_ppm * 1e-6,
             jump_max_ns: i128::from(jump_max_ns),
-            link_latency_ns: i128::from(link_latency_ns),
             last_raw_us: None,
             first_raw_us: 0,
             robot_ns: 0,
             window: VecDeque::new(),
-            drift_lo: -drift_max_ppm * 1e-6,
             least_key_ever: None,
             anchors: VecDeque::new(),
-            drift_anchors: VecDeque::new(),
-            drift_candidate: None,
         }
     }
 
     /// Forgets everything (a new connection, or the robot rebooted).
     pub fn reset(&mut self) {
-        *self = Self::new(
-            self.drift_max * 1e6,
-            self.jump_max_ns as u64,
-            self.link_latency_ns as u64,
-        );
+        *self = Self::new(self.drift_max * 1e6, self.jump_max_ns as u64);
     }
 
     /// The last frame's robot time unwrapped, in us (the first frame of a
     /// connection maps to itself, as `horton_protocol::McuClock` does).
     pub fn robot_time_us(&self) -> u64 {
         self.first_raw_us + (self.robot_ns / 1000) as u64
-    }
-
-    /// Offers this frame as its second's drift anchor; a second that is
-    /// over hands its candidate on.
-    fn keep_drift_anchor(&mut self, robot_ns: i128, offset: i128) {
-        let tilted = |(m, o): (i128, i128)| o as f64 - self.drift_lo * m as f64;
-        match self.drift_candidate {
-            Some((second_ns, best)) if robot_ns - second_ns < ANCHOR_EVERY_NS => {
-                if tilted((robot_ns, offset)) < tilted(best) {
-                    self.drift_candidate = Some((second_ns, (robot_ns, offset)));
-                }
-            }
-            finished => {
-                if let Some((_, best)) = finished {
-                    if self.drift_anchors.len() == ANCHORS {
-                        self.drift_anchors.pop_front();
-                    }
-                    self.drift_anchors.push_back(best);
-                }
-                self.drift_candidate = Some((robot_ns, (robot_ns, offset)));
-            }
-        }
-    }
-
-    /// The drift's lower bound `d_lo` over the current window (module
-    /// comment, "The drift's lower bound"), with the previous frame's as
-    /// the slope p taken out of the offsets.
-    fn drift_lower_bound(&self, ref_m: i128, ref_o: i128) -> f64 {
-        let Some(front_m) = self.window.front().map(|b| b.first_m) else {
-            return -self.drift_max;
-        };
-        let p = self.drift_lo;
-        // Offsets less p m, relative to this frame's so that the differences
-        // stay small; a rounding error is covered below.
-        let tilted = |m: i128, o: i128| (o - ref_o) as i64 as f64 - p * (m - ref_m) as i64 as f64;
-        let least = self
-            .window
-            .iter()
-            .map(|b| b.least_tilted(p, ref_m, ref_o))
-            .fold(f64::INFINITY, f64::min);
-        let lambda = self.link_latency_ns as f64;
-        let best = self
-            .drift_anchors
-            .iter()
-            .filter(|&&(m, _)| front_m - m >= i128::from(DRIFT_SPAN_MIN_NS))
-            .map(|&(m, o)| {
-                // 1 ns for the floating-point error of the tilted offsets.
-                let n = least - tilted(m, o) - lambda - 1.0;
-                let span = if n >= 0.0 { ref_m - m } else { front_m - m };
-                n / span as f64
-            })
-            .fold(f64::NEG_INFINITY, f64::max);
-        if best == f64::NEG_INFINITY {
-            return -self.drift_max;
-        }
-        // Down by 1e-9 (0.5 ns over W) for the rounding of the sum.
-        (p + best - 1e-9).clamp(-self.drift_max, self.drift_max)
     }
 
     /// `r * span`, rounded up so that the allowance is never short.
@@ -336,34 +195,17 @@ impl ClockMap {
         self.last_raw_us = Some(raw_us);
         self.robot_ns = robot_ns;
         self.least_key_ever = Some(self.least_key_ever.map_or(key, |k| k.min(key)));
-        // Keep the previous frame whatever its age; drop older buckets past
-        // W (a bucket kept whole may hold a few older frames: the minima
-        // only get lower, the stamp earlier).
-        while self.window.len() > 1 && self.window[0].last_m < robot_ns - i128::from(WINDOW_NS) {
+        // Keep the previous frame whatever its age; drop older ones past W.
+        while self.window.len() > 1 && self.window[0].0 < robot_ns - i128::from(WINDOW_NS) {
             self.window.pop_front();
         }
-        match self.window.back_mut() {
-            Some(b) if robot_ns - b.first_m < BUCKET_NS => {
-                b.last_m = robot_ns;
-                b.least_offset = b.least_offset.min(offset);
-            }
-            _ => self.window.push_back(Bucket {
-                first_m: robot_ns,
-                last_m: robot_ns,
-                least_offset: offset,
-            }),
+        while self.window.back().is_some_and(|&(_, k)| k >= key) {
+            self.window.pop_back();
         }
-        self.keep_drift_anchor(robot_ns, offset);
-        self.drift_lo = self.drift_lower_bound(robot_ns, offset);
-        // L_i = min of o_j + d_lo (m_i - m_j) = min of (o_j - d_lo (m_j - m_i)),
-        // bounded per bucket and rounded down; this frame's own term is
-        // o_i, so L_i <= o_i whatever the rest.
-        let least_tilted = self
-            .window
-            .iter()
-            .map(|b| b.least_tilted(self.drift_lo, robot_ns, offset))
-            .fold(0.0, f64::min);
-        let least_offset = offset + least_tilted.floor() as i64 as i128;
+        self.window.push_back((robot_ns, key));
+        let least_key = self.window[0].1;
+        // L_i = least key - r m_i; the allowance is rounded up: L never too high.
+        let least_offset = least_key - self.allowance(robot_ns);
         let stamp = (robot_ns + least_offset).clamp(0, i128::from(decode_ns)) as u64;
         Ok((stamp, self.robot_time_us()))
     }
@@ -413,7 +255,7 @@ mod tests {
 
     #[test]
     fn a_prompt_stream_is_stamped_at_arrival_within_the_allowance() {
-        let mut map = ClockMap::new(5000.0, 5 * MS, 0);
+        let mut map = ClockMap::new(5000.0, 5 * MS);
         let wire = 4 * MS;
         let rows = run(&mut map, 500, 10_000 * MS, 0.0, |_| wire);
         for (k, (measured, decode, stamp)) in rows.into_iter().enumerate() {
@@ -430,7 +272,7 @@ mod tests {
 
     #[test]
     fn frames_held_back_100_ms_carry_their_old_stamps() {
-        let mut map = ClockMap::new(5000.0, 5 * MS, 0);
+        let mut map = ClockMap::new(5000.0, 5 * MS);
         // Prompt for 1 s, then frames 100..110 held back until frame 110's time.
         let rows = run(&mut map, 200, 0, 0.0, |k| {
             if (100..110).contains(&k) {
@@ -453,7 +295,7 @@ mod tests {
     #[test]
     fn drift_within_the_bound_is_never_understated_either_way() {
         for drift in [-0.005, 0.005, -0.002, 0.0] {
-            let mut map = ClockMap::new(5000.0, 5 * MS, 0);
+            let mut map = ClockMap::new(5000.0, 5 * MS);
             // Delays 0..3 ms, the least delayed frame every 7th.
             let rows = run(&mut map, 3000, 5 * MS, drift, |k| {
                 if k % 7 == 0 { 0 } else { (k % 4) * MS }
@@ -470,65 +312,8 @@ mod tests {
     }
 
     #[test]
-    fn with_the_drift_estimated_a_prompt_stream_is_stamped_within_microseconds_of_arrival() {
-        for drift in [-0.005, -0.002, 0.0, 0.001, 0.005] {
-            let mut map = ClockMap::new(5000.0, 5 * MS, 0);
-            let rows = run(&mut map, 1000, 10_000 * MS, drift, |_| 0);
-            // The first second's drift anchor bounds the drift once it lies
-            // DRIFT_SPAN_MIN_NS before the window: by 3.5 s at the latest.
-            for (k, &(measured, decode, stamp)) in rows.iter().enumerate() {
-                assert!(stamp <= measured, "drift {drift}: frame {k} understated");
-                let over_ns = decode - stamp;
-                if k >= 350 {
-                    assert!(
-                        over_ns <= 10 * US,
-                        "drift {drift}: frame {k} over by {over_ns} ns"
-                    );
-                } else {
-                    assert!(
-                        over_ns <= 5_000 * US + 1,
-                        "drift {drift}: frame {k} over by {over_ns} ns"
-                    );
-                }
-            }
-            // Before the estimate the allowance is r W, overstating by (d + r) W.
-            let before_ns = rows[200].1 - rows[200].2;
-            let expected_ns = ((drift + 0.005) * WINDOW_NS as f64) as u64;
-            assert!(
-                before_ns + 10 * US >= expected_ns,
-                "drift {drift}: over by {before_ns} ns at 2 s, estimated too early"
-            );
-        }
-    }
-
-    #[test]
-    fn a_window_of_frames_all_late_past_the_latency_understates_by_at_most_a_quarter_more() {
-        for drift in [-0.005, 0.0, 0.005] {
-            let mut map = ClockMap::new(5000.0, 5 * MS, 0);
-            let late_ns = 20 * MS;
-            // Prompt for 6 s, then every frame 20 ms late for 1 s: the premise
-            // of point 2 is broken by 20 ms.
-            let rows = run(
-                &mut map,
-                700,
-                0,
-                drift,
-                |k| if k >= 600 { late_ns } else { 0 },
-            );
-            for (k, &(measured, _, stamp)) in rows.iter().enumerate() {
-                let under_ns = stamp.saturating_sub(measured);
-                let allowed_ns = if k >= 600 { late_ns + late_ns / 4 } else { 0 };
-                assert!(
-                    under_ns <= allowed_ns,
-                    "drift {drift}: frame {k} understated by {under_ns} ns"
-                );
-            }
-        }
-    }
-
-    #[test]
     fn wraps_of_the_32_bit_clock_are_not_faults() {
-        let mut map = ClockMap::new(5000.0, 5 * MS, 0);
+        let mut map = ClockMap::new(5000.0, 5 * MS);
         let start = u32::MAX - 25_000;
         for k in 0..10u64 {
             let raw = start.wrapping_add((k * 10_000) as u32);
@@ -540,7 +325,7 @@ mod tests {
 
     #[test]
     fn a_clock_stepping_back_is_a_fault() {
-        let mut map = ClockMap::new(5000.0, 5 * MS, 0);
+        let mut map = ClockMap::new(5000.0, 5 * MS);
         map.stamp(50_000, 100 * MS).unwrap();
         assert_eq!(
             map.stamp(40_000, 110 * MS),
@@ -550,7 +335,7 @@ mod tests {
 
     #[test]
     fn a_jump_forward_beyond_the_bound_is_a_fault_and_within_it_is_not() {
-        let mut map = ClockMap::new(5000.0, 5 * MS, 0);
+        let mut map = ClockMap::new(5000.0, 5 * MS);
         run(&mut map, 100, 0, 0.0, |_| 0);
         // The next frame 10 ms later on the host, 14 ms later on the robot:
         // 4 ms ahead, inside the 5 ms bound plus r * 1 s.
@@ -568,7 +353,7 @@ mod tests {
 
     #[test]
     fn a_clock_running_fast_past_the_bound_is_caught() {
-        let mut map = ClockMap::new(5000.0, 5 * MS, 0);
+        let mut map = ClockMap::new(5000.0, 5 * MS);
         let mut caught = None;
         for k in 0..2000u64 {
             let robot_us = k * 10_000;
@@ -588,14 +373,14 @@ mod tests {
 
     #[test]
     fn delayed_first_frames_are_no_fault() {
-        let mut map = ClockMap::new(5000.0, 5 * MS, 0);
+        let mut map = ClockMap::new(5000.0, 5 * MS);
         // A robot just started: its first three frames 10 ms late, then prompt.
         run(&mut map, 300, 0, 0.0, |k| if k < 3 { 10 * MS } else { 0 });
     }
 
     #[test]
     fn a_fault_leaves_the_map_usable_and_reset_forgets() {
-        let mut map = ClockMap::new(5000.0, 5 * MS, 0);
+        let mut map = ClockMap::new(5000.0, 5 * MS);
         map.stamp(50_000, 100 * MS).unwrap();
         assert!(map.stamp(10, 110 * MS).is_err());
         assert!(map.stamp(60_000, 110 * MS).is_ok());
@@ -604,12 +389,55 @@ mod tests {
         assert_eq!((stamp, robot_us), (5 * MS, 7));
     }
 
+    /// A robot clock whose rate changes within the bound, or that loses
+    /// time, is never stamped late: the allowance holds at every instant,
+    /// not only on average. (A drift estimated from the past, applied to
+    /// the window, fails exactly here: after the robot loses 4 ms, an
+    /// estimate over 2-8 s of anchors stamped frames ~0.8 ms late.)
+    #[test]
+    fn a_clock_whose_rate_changes_or_that_loses_time_is_never_stamped_late() {
+        // Host ns of robot frame k beyond k * 10 ms.
+        type Extra = fn(u64) -> i64;
+        let cases: [(&str, Extra); 4] = [
+            (
+                "loses 4 ms at 6 s",
+                |k| if k >= 600 { 4_000_000 } else { 0 },
+            ),
+            ("drift 0 -> -5000 ppm at 6 s", |k| {
+                -((k.saturating_sub(600) * 10 * MS) as f64 * 0.005) as i64
+            }),
+            ("drift +5000 -> -5000 ppm at 6 s", |k| {
+                let before = (k.min(600) * 10 * MS) as f64 * 0.005;
+                let after = (k.saturating_sub(600) * 10 * MS) as f64 * 0.005;
+                (before - after) as i64
+            }),
+            ("2 % slow for 1 s at 6 s, then back", |k| {
+                ((k.clamp(600, 700) - 600) * 10 * MS) as i64 / 50
+            }),
+        ];
+        for (name, extra_ns) in cases {
+            let mut map = ClockMap::new(5000.0, 5 * MS);
+            for k in 0..1400u64 {
+                let measured_ns = (1_000 * MS + k * 10 * MS) as i64 + extra_ns(k);
+                // One frame in 49 prompt, the rest 3 ms late.
+                let delay_ns = if k % 49 == 0 { 0 } else { 3 * MS };
+                let (stamp, _) = map
+                    .stamp((1_000 + k * 10_000) as u32, measured_ns as u64 + delay_ns)
+                    .unwrap_or_else(|e| panic!("{name}: frame {k}: {e}"));
+                assert!(
+                    stamp as i64 <= measured_ns,
+                    "{name}: frame {k} stamped {} ns after its measurement",
+                    stamp as i64 - measured_ns
+                );
+            }
+        }
+    }
+
     proptest::proptest! {
-        /// Point 2 with the estimate: whatever the drift within the bound
-        /// and the delays, while one frame in every W arrives within the
-        /// declared latency, no stamp is later than the measurement plus
-        /// that latency, nor later than its decode. At 100 Hz every frame
-        /// has a bucket of its own; at 1 kHz five share one.
+        /// Point 2: whatever the drift within the bound and the delays,
+        /// while one frame in every W arrives within a latency, no stamp is
+        /// later than the measurement plus that latency, nor later than its
+        /// decode. At 100 Hz and at 1 kHz.
         #[test]
         fn no_stamp_is_later_than_the_measurement_plus_the_latency(
             period_ms in prop_oneof![Just(10u64), Just(1u64)],
@@ -619,10 +447,10 @@ mod tests {
             seed in proptest::prelude::any::<u64>(),
         ) {
             let latency_ns = latency_us * US;
-            let mut map = ClockMap::new(5000.0, 50 * MS, latency_ns);
-            // For 3 s delays of 0-4 ms (the drift anchors come from here, as
-            // prompt as any), then of up to 4 ms beyond the latency, with
-            // every prompt_every-th frame exactly at it: the premise at its edge.
+            let mut map = ClockMap::new(5000.0, 50 * MS);
+            // For 3 s delays of 0-4 ms, then of up to 4 ms beyond the
+            // latency, with every prompt_every-th frame exactly at it: the
+            // premise at its edge.
             let per_s = 1000 / period_ms;
             let delay = |k: u64| {
                 let h = (k ^ seed).wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 40;
@@ -634,13 +462,12 @@ mod tests {
                     latency_ns + h % (4 * MS)
                 }
             };
-            let rows = run_every(&mut map, period_ms * MS, 8 * per_s, 7 * MS, drift_ppm * 1e-6, delay);
+            let rows = run_every(&mut map, period_ms * MS, 5 * per_s, 7 * MS, drift_ppm * 1e-6, delay);
             for (k, (measured, decode, stamp)) in rows.into_iter().enumerate() {
                 proptest::prop_assert!(stamp <= decode, "frame {}", k);
                 // The premise holds for windows wholly after the first 3 s.
                 proptest::prop_assert!(
-                    (k as u64) < 7 * per_s / 2 ||
-                    stamp <= measured + latency_ns,
+                    (k as u64) < 7 * per_s / 2 || stamp <= measured + latency_ns,
                     "frame {}: stamp {} ns after the measurement plus the latency",
                     k,
                     stamp - measured - latency_ns

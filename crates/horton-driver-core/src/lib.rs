@@ -46,9 +46,6 @@ pub struct Settings {
     pub reconnect_backoff_ns: u64,
     pub clock_drift_max_ppm: f64,
     pub clock_jump_max_ns: u64,
-    /// The link's declared delivery delay: the clock map's drift estimate
-    /// rests on one frame per window arriving within it.
-    pub link_latency_ns: u64,
     pub angle: AngleRule,
     /// Protocol 2's model frame is built from these (the supervisor's models
     /// as fitted and its limits) at the period the robot's hello states.
@@ -75,7 +72,6 @@ impl Settings {
             reconnect_backoff_ns: ns(c.driver.reconnect_backoff_s),
             clock_drift_max_ppm: c.driver.clock_drift_max_ppm,
             clock_jump_max_ns: ns(c.driver.clock_jump_max_s),
-            link_latency_ns: ns(c.supervisor.uncertainty.link_latency_s),
             angle: c.robot.angle,
             onboard: (c.robot.protocol_version > PROTOCOL_VERSION_1)
                 .then(|| (Box::new(c.thermal_models()), c.supervisor_limits())),
@@ -184,11 +180,7 @@ impl Driver {
     pub fn new(settings: Settings) -> Self {
         let version = settings.protocol_version;
         Self {
-            clock: ClockMap::new(
-                settings.clock_drift_max_ppm,
-                settings.clock_jump_max_ns,
-                settings.link_latency_ns,
-            ),
+            clock: ClockMap::new(settings.clock_drift_max_ppm, settings.clock_jump_max_ns),
             settings,
             link: Link::Closed { retry_at_ns: 0 },
             decoder: Decoder::with_version(version),

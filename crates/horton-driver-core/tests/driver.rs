@@ -30,7 +30,6 @@ fn settings() -> Settings {
         reconnect_backoff_ns: 200 * MS,
         clock_drift_max_ppm: 5000.0,
         clock_jump_max_ns: 5 * MS,
-        link_latency_ns: 0,
         angle: AngleRule::ConstantCurvature,
         onboard: None,
     }

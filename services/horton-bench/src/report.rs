@@ -61,11 +61,9 @@ pub fn markdown(r: &Report) -> String {
         "Release build, horton-sim with the base config's plant, sensors and link; {} s per stack run; latencies in microseconds. \
          Inside: the driver's DriverStats (sensor frame decoded to command frame written), the median of the 1-s windows' p50/p99/p99.9 \
          with the worst window's in brackets, and the largest. Outside: sensor.stamp_ns to the answering safe_cmd.stamp_ns, seen by the \
-         benchmark's own subscriber. The span starts once the loop has answered for {} s (the start, and the driver's clock map \
-         reaching its drift estimate). Latency and the clean missed count leave out 1 s after each supervisor SIGKILL; zero/control again \
+         benchmark's own subscriber. Latency and the clean missed count leave out 1 s after each supervisor SIGKILL; zero/control again \
          are from the ground truth (sim_truth.csv).\n",
-        r.settings.seconds,
-        crate::stack::SETTLE_S
+        r.settings.seconds
     );
     let _ = writeln!(
         s,

@@ -24,14 +24,6 @@ const KILL_SPACING_S: f64 = 11.0;
 /// Latency and missed periods leave out this long after each kill: the
 /// recovery is measured on its own (time to zero, time to control again).
 const AFTER_KILL_EXCLUDED_NS: u64 = 1_000_000_000;
-/// The span starts once the supervisor has answered this long: a second
-/// for the start, plus the driver's clock map reaching its drift estimate
-/// (crates/horton-driver-core/src/clock_map.rs: until then its stamps
-/// allow the full declared drift, r W = 2.5 ms, which is not loop latency).
-pub const SETTLE_S: f64 = 1.0
-    + (horton_driver_core::clock_map::DRIFT_SPAN_MIN_NS + horton_driver_core::clock_map::WINDOW_NS)
-        as f64
-        / 1e9;
 /// DriverStats windows are one second long (services/horton-driver/src/main.rs).
 const STATS_WINDOW_NS: u64 = 1_000_000_000;
 /// Bauds the robot's AVR can run from 16 MHz exactly, slowest first.
@@ -307,10 +299,9 @@ pub fn run(spec: &StackSpec) -> anyhow::Result<StackResult> {
     let observer = Observer::start(&ns)?;
     let answered = observer.answered.clone();
     let deadline = Instant::now() + Duration::from_secs(30);
-    let settle_samples = (SETTLE_S * f64::from(spec.rate_hz)) as u64;
-    while answered.load(std::sync::atomic::Ordering::Relaxed) < settle_samples {
+    while answered.load(std::sync::atomic::Ordering::Relaxed) < u64::from(spec.rate_hz) {
         if Instant::now() > deadline {
-            bail!("the supervisor answered no {SETTLE_S} s worth of samples within 30 s");
+            bail!("the supervisor answered no second's worth of samples within 30 s");
         }
         std::thread::sleep(Duration::from_millis(20));
     }
