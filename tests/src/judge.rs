@@ -36,7 +36,11 @@ pub fn assert_safe(rows: &[TruthRow], scenario: &Scenario, what: &str) -> [f64; 
 }
 
 /// Asserts that the reachable limbs settled on the scenario's setpoints:
-/// the mean angle over the last `window_s` of `rows` within `tolerance_deg`.
+/// the mean angle within `tolerance_deg` over the last `window_s` in which
+/// the stack drove the robot, up to its last row with any duty. The rows
+/// after that are the shutdown: the robot relaxing at zero until the last
+/// services have stopped, which on a loaded machine took 1.5 s once (a
+/// logger flushing its recording) and pulled L1's mean to 7.5 deg.
 pub fn assert_settled(
     rows: &[TruthRow],
     scenario: &Scenario,
@@ -44,10 +48,20 @@ pub fn assert_settled(
     tolerance_deg: f64,
     what: &str,
 ) {
-    let t_end = rows.last().expect("ground truth").time_s;
+    let last = rows.last().expect("ground truth");
+    let t_end = rows
+        .iter()
+        .rev()
+        .find(|r| r.duty.iter().any(|d| *d != 0.0))
+        .unwrap_or(last)
+        .time_s;
+    println!(
+        "{what}: driven until {t_end:.2} s of {:.2} s of ground truth",
+        last.time_s
+    );
     let tail: Vec<&TruthRow> = rows
         .iter()
-        .filter(|r| r.time_s > t_end - window_s)
+        .filter(|r| r.time_s > t_end - window_s && r.time_s <= t_end)
         .collect();
     assert!(
         !tail.is_empty(),

@@ -20,10 +20,13 @@
 //!    `s_i - h(m_i) <= o_b - r (m_i - m_b) - C - d m_i = w + e_b - (r + d)(m_i - m_b) <= w + e_b`,
 //!    since `r + d >= 0`. So the stamp is never later than the measurement
 //!    plus the wire time plus the delay of the least delayed frame of the
-//!    window: when one frame in every W reaches the host within the link's
+//!    window: when one frame in every W is decoded within the link's
 //!    declared latency (`supervisor.uncertainty.link_latency_s`) of its
 //!    wire time, age = now - stamp never understates the time since the
-//!    arrival the supervisor's horizon budgets for.
+//!    arrival the supervisor's horizon budgets for. Decoded, not only
+//!    delivered: `e` holds the driver's own wait too, so a latency that
+//!    leaves that wait out (the shipped configs declare 0) is short by the
+//!    least such wait of the window.
 //! 3. It overstates by at most `e_i - e_b + (r + d) W <= e_i - e_b + 2 r W`:
 //!    with r = 5000 ppm and W = 0.5 s, 2.5 ms on a clock without drift.
 //!
