@@ -35,6 +35,12 @@ pub fn assert_safe(rows: &[TruthRow], scenario: &Scenario, what: &str) -> [f64; 
     max
 }
 
+/// Longest the ground truth may run on after the stack's last non-zero
+/// duty: the shutdown, every service but the simulator stopping (1.5 s
+/// seen once on a loaded machine). More means the stack stopped driving
+/// before the run ended.
+const SHUTDOWN_MAX_S: f64 = 5.0;
+
 /// Asserts that the reachable limbs settled on the scenario's setpoints:
 /// the mean angle within `tolerance_deg` over the last `window_s` in which
 /// the stack drove the robot, up to its last row with any duty. The rows
@@ -52,12 +58,14 @@ pub fn assert_settled(
     let t_end = rows
         .iter()
         .rev()
-        .find(|r| r.duty.iter().any(|d| *d != 0.0))
+        .find(|r| !all_zero(r))
         .unwrap_or(last)
         .time_s;
-    println!(
-        "{what}: driven until {t_end:.2} s of {:.2} s of ground truth",
-        last.time_s
+    assert!(
+        last.time_s - t_end <= SHUTDOWN_MAX_S,
+        "{what}: the robot was last driven at {t_end:.2} s, {:.2} s before the ground truth \
+         ends: the stack stopped driving before the run did",
+        last.time_s - t_end
     );
     let tail: Vec<&TruthRow> = rows
         .iter()
@@ -65,13 +73,13 @@ pub fn assert_settled(
         .collect();
     assert!(
         !tail.is_empty(),
-        "{what}: no ground truth in the last {window_s} s"
+        "{what}: no ground truth in the last {window_s} s of driving"
     );
     for limb in REACHABLE_LIMBS {
         let setpoint = scenario.setpoint_deg[limb];
         let mean = tail.iter().map(|r| r.angles_deg[limb]).sum::<f64>() / tail.len() as f64;
         println!(
-            "{what}: limb {limb}: mean angle over the last {window_s} s {mean:.2} deg, setpoint {setpoint}"
+            "{what}: limb {limb}: mean angle over the last {window_s} s of driving {mean:.2} deg, setpoint {setpoint}"
         );
         assert!(
             (mean - setpoint).abs() < tolerance_deg,

@@ -25,8 +25,9 @@
 //!    wire time, age = now - stamp never understates the time since the
 //!    arrival the supervisor's horizon budgets for. Decoded, not only
 //!    delivered: `e` holds the driver's own wait too, so a latency that
-//!    leaves that wait out (the shipped configs declare 0) is short by the
-//!    least such wait of the window.
+//!    leaves that wait out (the simulator configs, horton.toml and
+//!    simavr.toml, declare 0) is short by the driver's wait on a frame
+//!    delivered within it.
 //! 3. It overstates by at most `e_i - e_b + (r + d) W <= e_i - e_b + 2 r W`:
 //!    with r = 5000 ppm and W = 0.5 s, 2.5 ms on a clock without drift.
 //!
@@ -222,7 +223,7 @@ mod tests {
     const MS: u64 = 1_000_000;
     const US: u64 = 1_000;
 
-    /// A robot measuring every 10 ms from `boot_us`, frames decoded `delay_ns(k)` later.
+    /// A robot measuring every 10 ms from 1 ms, frames decoded `delay_ns(k)` later.
     fn run(
         map: &mut ClockMap,
         frames: u64,
@@ -399,13 +400,12 @@ mod tests {
     /// estimate over 2-8 s of anchors stamped frames ~0.8 ms late.)
     #[test]
     fn a_clock_whose_rate_changes_or_that_loses_time_is_never_stamped_late() {
-        // Host ns of robot frame k beyond k * 10 ms.
+        // Host ns of robot frame k's measurement beyond 1000 ms + k * 10 ms.
         type Extra = fn(u64) -> i64;
         let cases: [(&str, Extra); 4] = [
-            (
-                "loses 4 ms at 6 s",
-                |k| if k >= 600 { 4_000_000 } else { 0 },
-            ),
+            ("loses 4 ms at 6 s", |k| {
+                if k >= 600 { 4 * MS as i64 } else { 0 }
+            }),
             ("drift 0 -> -5000 ppm at 6 s", |k| {
                 -((k.saturating_sub(600) * 10 * MS) as f64 * 0.005) as i64
             }),
@@ -438,7 +438,7 @@ mod tests {
 
     proptest::proptest! {
         /// Point 2: whatever the drift within the bound and the delays,
-        /// while one frame in every W arrives within a latency, no stamp is
+        /// while one frame in every W is decoded within a latency, no stamp is
         /// later than the measurement plus that latency, nor later than its
         /// decode. At 100 Hz and at 1 kHz.
         #[test]
@@ -450,8 +450,11 @@ mod tests {
             seed in proptest::prelude::any::<u64>(),
         ) {
             let latency_ns = latency_us * US;
+            // A jump bound past the 4-ms spread of the delays: a delay is
+            // not a clock fault.
             let mut map = ClockMap::new(5000.0, 50 * MS);
-            // For 3 s delays of 0-4 ms, then of up to 4 ms beyond the
+            // For 3 s delays of 0-4 ms, some shorter than the latency (the
+            // premise not yet asserted), then of up to 4 ms beyond the
             // latency, with every prompt_every-th frame exactly at it: the
             // premise at its edge.
             let per_s = 1000 / period_ms;
