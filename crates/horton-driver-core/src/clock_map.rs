@@ -231,23 +231,28 @@ mod tests {
         drift: f64,
         delay_ns: impl Fn(u64) -> u64,
     ) -> Vec<(u64, u64, u64)> {
-        run_every(map, 10 * MS, frames, host_start_ns, drift, delay_ns)
+        let measured_ns = drifting(host_start_ns, 10 * MS, drift);
+        run_every(map, 10 * MS, frames, measured_ns, delay_ns)
     }
 
-    /// The same, measuring every `period_ns` (a whole number of us).
+    /// Host time of frame k on a clock of constant `drift`.
+    fn drifting(host_start_ns: u64, period_ns: u64, drift: f64) -> impl Fn(u64) -> u64 {
+        move |k| host_start_ns + ((k * period_ns) as f64 * (1.0 + drift)).round() as u64
+    }
+
+    /// A robot measuring every `period_ns` (a whole number of us) from 1 ms,
+    /// frame k at host time `measured_ns(k)` and decoded `delay_ns(k)` later.
     fn run_every(
         map: &mut ClockMap,
         period_ns: u64,
         frames: u64,
-        host_start_ns: u64,
-        drift: f64,
+        measured_ns: impl Fn(u64) -> u64,
         delay_ns: impl Fn(u64) -> u64,
     ) -> Vec<(u64, u64, u64)> {
         (0..frames)
             .map(|k| {
                 let robot_us = 1_000 + k * period_ns / US;
-                let measured_ns =
-                    host_start_ns + ((k * period_ns) as f64 * (1.0 + drift)).round() as u64;
+                let measured_ns = measured_ns(k);
                 let decode_ns = measured_ns + delay_ns(k);
                 let (stamp, _) = map
                     .stamp(robot_us as u32, decode_ns)
@@ -420,17 +425,16 @@ mod tests {
         ];
         for (name, extra_ns) in cases {
             let mut map = ClockMap::new(5000.0, 5 * MS);
-            for k in 0..1400u64 {
-                let measured_ns = (1_000 * MS + k * 10 * MS) as i64 + extra_ns(k);
-                // One frame in 49 prompt, the rest 3 ms late.
-                let delay_ns = if k % 49 == 0 { 0 } else { 3 * MS };
-                let (stamp, _) = map
-                    .stamp((1_000 + k * 10_000) as u32, measured_ns as u64 + delay_ns)
-                    .unwrap_or_else(|e| panic!("{name}: frame {k}: {e}"));
+            let measured_ns =
+                |k: u64| (1_000 * MS + k * 10 * MS).saturating_add_signed(extra_ns(k));
+            // One frame in 49 prompt, the rest 3 ms late.
+            let delay_ns = |k: u64| if k.is_multiple_of(49) { 0 } else { 3 * MS };
+            let rows = run_every(&mut map, 10 * MS, 1400, measured_ns, delay_ns);
+            for (k, (measured, _, stamp)) in rows.into_iter().enumerate() {
                 assert!(
-                    stamp as i64 <= measured_ns,
+                    stamp <= measured,
                     "{name}: frame {k} stamped {} ns after its measurement",
-                    stamp as i64 - measured_ns
+                    stamp - measured
                 );
             }
         }
@@ -468,7 +472,8 @@ mod tests {
                     latency_ns + h % (4 * MS)
                 }
             };
-            let rows = run_every(&mut map, period_ms * MS, 5 * per_s, 7 * MS, drift_ppm * 1e-6, delay);
+            let measured_ns = drifting(7 * MS, period_ms * MS, drift_ppm * 1e-6);
+            let rows = run_every(&mut map, period_ms * MS, 5 * per_s, measured_ns, delay);
             for (k, (measured, decode, stamp)) in rows.into_iter().enumerate() {
                 proptest::prop_assert!(stamp <= decode, "frame {}", k);
                 // The premise holds for windows wholly after the first 3 s.
