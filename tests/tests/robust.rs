@@ -467,27 +467,39 @@ fn frames_held_back_and_delivered_at_once_are_stale_on_the_robots_clock_and_get_
         "premise: the held-back frames reach the host stale ({} found)",
         stale.len()
     );
-    let mut answered = 0;
+    // The logger and the supervisor take a sample at times of their own, so
+    // one the logger took stale may have been gated fresh (a loaded run on 2026-12-17: one
+    // gated at 19.4 ms of 20): what the supervisor must do is judged by the
+    // sample's age when it gated it, its command's stamp.
+    let (mut answered, mut gated_stale) = (0, std::collections::BTreeSet::new());
     for s in &stale {
         for c in log
             .safe_cmds()
             .filter(|c| c.sensor_seq == s.seq && c.stamp_ns >= s.stamp_ns)
         {
             answered += 1;
+            let age_ns = c.stamp_ns - s.stamp_ns;
+            if age_ns <= age_max_ns {
+                continue;
+            }
+            gated_stale.insert(s.seq);
             assert!(
                 c.duty.iter().all(|&u| u == 0.0) && c.faults & horton_msgs::FAULT_SENSOR_STALE != 0,
                 "{name}: sample {} ({} ms old on the robot's clock) was answered with {:?}, faults {:#x}",
                 s.seq,
-                (c.stamp_ns - s.stamp_ns) as f64 / 1e6,
+                age_ns as f64 / 1e6,
                 c.duty,
                 c.faults
             );
         }
     }
-    println!("{name}: {answered} answers to stale samples, all zeros flagged stale");
+    let gated_stale = gated_stale.len();
+    println!(
+        "{name}: {answered} answers to stale samples, {gated_stale} samples gated stale, all of those zeros flagged stale"
+    );
     assert!(
-        answered * 2 >= stale.len(),
-        "{name}: only {answered} answers recorded for {} stale samples",
+        gated_stale * 2 >= stale.len(),
+        "{name}: only {gated_stale} samples gated stale of {} stale on arrival ({answered} answers)",
         stale.len()
     );
 }

@@ -24,7 +24,7 @@ pub use iceoryx_config::{
 };
 pub use settings::{TopicSettings, settings_for};
 pub use topic::{BusPublisher, BusSubscriber, Origin, TopicHandle, TopicSample};
-pub use wait::{Waiter, Wake, WakeFd, termination_requested};
+pub use wait::{Attachment, Waiter, Wake, WakeFd, termination_requested};
 
 use iceoryx2::prelude::*;
 

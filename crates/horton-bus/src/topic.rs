@@ -211,6 +211,15 @@ impl<T: TopicSample> BusPublisher<T> {
             .map_err(|e| BusError::new(format!("cannot notify {}: {e:?}", self.name)))?;
         Ok(())
     }
+
+    /// Sends a copy of `value` without waking the listeners: they find it
+    /// at their next wake-up. For a heartbeat nobody needs at once.
+    pub fn send_quietly(&self, value: T) -> Result<(), BusError> {
+        self.port
+            .send_copy(value)
+            .map_err(|e| BusError::new(format!("cannot send on {}: {e:?}", self.name)))?;
+        Ok(())
+    }
 }
 
 /// Who published a sample: the publisher port's id (unique on the machine)

@@ -53,7 +53,7 @@ pub struct Waiter {
 
 /// Keeps an attachment alive; detaches when dropped.
 pub struct Attachment<'w, 'a> {
-    _guard: WaitSetGuard<'w, 'a, Service>,
+    guard: WaitSetGuard<'w, 'a, Service>,
     /// The attached subscriber's count of waiters (none for a file descriptor).
     waiters: Option<&'a Cell<u32>>,
 }
@@ -91,7 +91,7 @@ impl Waiter {
             })?;
         subscriber.waiters.set(subscriber.waiters.get() + 1);
         Ok(Attachment {
-            _guard: guard,
+            guard,
             waiters: Some(&subscriber.waiters),
         })
     }
@@ -104,33 +104,55 @@ impl Waiter {
             ))
         })?;
         Ok(Attachment {
-            _guard: guard,
+            guard,
             waiters: None,
         })
     }
 
     /// Sleeps until an attachment is ready or `timeout` passes.
     pub fn wait(&self, timeout: Duration) -> Result<Wake, BusError> {
+        self.wait_watching(timeout, None).map(|(wake, _)| wake)
+    }
+
+    /// [`wait`](Self::wait), and whether `watched` was among the ready
+    /// attachments: a loop that wakes for several inputs can then skip the
+    /// syscalls of one that did not fire. The attachments are level-triggered,
+    /// so an input that becomes ready after the wait returned wakes the next.
+    pub fn wait_watching(
+        &self,
+        timeout: Duration,
+        watched: Option<&Attachment<'_, '_>>,
+    ) -> Result<(Wake, bool), BusError> {
         // A WaitSet refuses to wait on nothing, and attaching a tick for each
         // wait costs four syscalls (iceoryx2 reads the epoll limit from
         // /proc each time): a waiter used only as a signal-aware sleep
         // (launcher, trajectory player, logger) sleeps in nanosleep, which a
         // signal cuts short as it does epoll_wait.
         if self.waitset.is_empty() {
-            return Ok(signal_aware_sleep(timeout));
+            return Ok((signal_aware_sleep(timeout), false));
         }
+        let mut watched_ready = false;
         let result = self
             .waitset
-            .wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, timeout)
+            .wait_and_process_once_with_timeout(
+                |id| {
+                    if watched.is_some_and(|a| id.has_event_from(&a.guard)) {
+                        watched_ready = true;
+                    }
+                    CallbackProgression::Continue
+                },
+                timeout,
+            )
             .map_err(|e| BusError::new(format!("WaitSet failed: {e:?}")))?;
-        Ok(match result {
+        let wake = match result {
             WaitSetRunResult::TerminationRequest => Wake::Stop,
             // `Interrupt` is any EINTR, e.g. the SIGCONT that ends a SIGSTOP
             // (signal(7)): only SIGINT or SIGTERM mean stop; anything else is
             // a spurious wake-up.
             WaitSetRunResult::Interrupt if SignalHandler::termination_requested() => Wake::Stop,
             _ => Wake::Ready,
-        })
+        };
+        Ok((wake, watched_ready))
     }
 }
 

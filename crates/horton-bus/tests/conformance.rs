@@ -193,3 +193,58 @@ fn a_slow_subscriber_loses_oldest_samples_and_never_blocks_the_publisher() {
     subscriber.drain(|s| seqs.push(s.seq)).unwrap();
     assert_eq!(seqs, vec![96, 97, 98, 99]);
 }
+
+#[test]
+fn a_quiet_send_is_received_without_waking_and_a_wait_names_what_woke_it() {
+    let ns = unique_ns("quiet");
+    let bus = Bus::join("conformance", &ns).unwrap();
+    let arm_pub = bus.publisher::<ArmState>().unwrap();
+    let arm_sub = bus.subscriber::<ArmState>(8).unwrap();
+    let stats_pub = bus.publisher::<DriverStats>().unwrap();
+    let stats_sub = bus.subscriber::<DriverStats>(8).unwrap();
+    let waiter = Waiter::new().unwrap();
+    let arm_attached = waiter.attach(&arm_sub).unwrap();
+    let stats_attached = waiter.attach(&stats_sub).unwrap();
+
+    // A quiet sample wakes nobody, and is there at the next drain.
+    arm_pub.send_quietly(ArmState::default()).unwrap();
+    let start = Instant::now();
+    let (wake, arm_woke) = waiter
+        .wait_watching(Duration::from_millis(100), Some(&arm_attached))
+        .unwrap();
+    assert_eq!(wake, Wake::Ready);
+    assert!(!arm_woke, "a quiet send must not wake the listener");
+    assert!(
+        start.elapsed() >= Duration::from_millis(80),
+        "the wait ended after {:?}, before its timeout",
+        start.elapsed()
+    );
+    assert_eq!(
+        arm_sub.drain(|_| ()).unwrap(),
+        1,
+        "the quiet sample was lost"
+    );
+
+    // A notified sample of another topic wakes the wait, which says the
+    // watched attachment was not the one; then the watched one is named.
+    stats_pub.send(DriverStats::default()).unwrap();
+    let (_, arm_woke) = waiter
+        .wait_watching(Duration::from_secs(2), Some(&arm_attached))
+        .unwrap();
+    assert!(!arm_woke, "only the driver stats were notified");
+    assert_eq!(stats_sub.drain(|_| ()).unwrap(), 1);
+    arm_pub.send(ArmState::default()).unwrap();
+    let start = Instant::now();
+    let (_, stats_woke) = waiter
+        .wait_watching(Duration::from_secs(2), Some(&stats_attached))
+        .unwrap();
+    let (_, arm_woke) = waiter
+        .wait_watching(Duration::from_secs(2), Some(&arm_attached))
+        .unwrap();
+    assert!(
+        !stats_woke,
+        "the arm state was notified, not the driver stats"
+    );
+    assert!(arm_woke, "the arm state's notification was not reported");
+    assert!(start.elapsed() < Duration::from_secs(1));
+}

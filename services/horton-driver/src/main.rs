@@ -12,8 +12,8 @@ mod link;
 
 use clap::Parser;
 use horton_bus::{
-    Bus, BusPublisher, BusSubscriber, Origin, Waiter, Wake, WakeFd, monotonic_ns, realtime,
-    run_state,
+    Attachment, Bus, BusPublisher, BusSubscriber, Origin, Waiter, Wake, WakeFd, monotonic_ns,
+    realtime, run_state,
 };
 use horton_driver_core::{Driver, Event, Outbox, Publisher, Settings};
 use horton_msgs::{DriverStats, SafeCommand, SensorSample};
@@ -153,10 +153,22 @@ fn run(args: Args) -> Result<(), Failure> {
 impl Shell<'_> {
     /// Sleeps until the driver's next deadline, the stats, or an input.
     fn sleep(&self, driver: &Driver) -> Result<Wake, Failure> {
+        self.sleep_watching(driver, None).map(|(wake, _)| wake)
+    }
+
+    /// [`sleep`](Self::sleep), and whether `watched` woke it.
+    fn sleep_watching(
+        &self,
+        driver: &Driver,
+        watched: Option<&Attachment<'_, '_>>,
+    ) -> Result<(Wake, bool), Failure> {
         let now = monotonic_ns();
         let until = driver.next_wake_ns().min(self.next_stats_ns);
         self.waiter
-            .wait(Duration::from_nanos(until.saturating_sub(now).max(100_000)))
+            .wait_watching(
+                Duration::from_nanos(until.saturating_sub(now).max(100_000)),
+                watched,
+            )
             .map_err(bus_err)
     }
 
@@ -168,22 +180,28 @@ impl Shell<'_> {
         out: &mut Outbox,
     ) -> Result<Ended, Failure> {
         let fd = WakeFd::new(port.as_raw_fd()).map_err(bus_err)?;
-        let _fd_attached = self.waiter.attach_fd(&fd).map_err(bus_err)?;
+        let fd_attached = self.waiter.attach_fd(&fd).map_err(bus_err)?;
         let mut buf = [0u8; 1024];
         loop {
             if self.flush(driver, Some(port), out)? {
                 return Ok(Ended::Closed);
             }
-            if self.sleep(driver)? == Wake::Stop {
+            let (wake, port_ready) = self.sleep_watching(driver, Some(&fd_attached))?;
+            if wake == Wake::Stop {
                 driver.on_stop(out);
                 let _ = link::write_all(port, &out.tx);
                 print_totals(driver);
                 return Ok(Ended::Stop);
             }
-            // Robot -> bus: publish at once, the supervisor is waiting.
-            if let Err(why) = link::read_available(port, &mut buf, |bytes| {
-                driver.on_bytes(monotonic_ns(), bytes, out)
-            }) {
+            // Robot -> bus: publish at once, the supervisor is waiting. Only
+            // when the port woke us: polling it on a wake-up for a safe_cmd
+            // or a deadline finds nothing, and on a pseudo-terminal that poll
+            // can sleep on the kernel's delivery work (link::read_available).
+            if port_ready
+                && let Err(why) = link::read_available(port, &mut buf, |bytes| {
+                    driver.on_bytes(monotonic_ns(), bytes, out)
+                })
+            {
                 driver.on_link_lost(monotonic_ns(), why, out);
             }
             self.publish_samples(out)?;

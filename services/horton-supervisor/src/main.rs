@@ -1,14 +1,18 @@
 //! horton-supervisor: for each sensor sample, exactly one `SafeCommand`,
 //! gated by `horton_safety::Supervisor::gate` (the safety rule lives there,
-//! in crates/horton-safety/src/gate.rs). This file only wires topics to it.
+//! in crates/horton-safety/src/gate.rs). This file only wires topics to it;
+//! pairing.rs says which sample a command answers, sensor_watch.rs when
+//! (in lockstep) the supervisor sleeps through samples.
 
 mod pairing;
+mod sensor_watch;
 
 use clap::Parser;
 use horton_bus::{Bus, Waiter, Wake, monotonic_ns, realtime};
 use horton_msgs::{ArmState, PoseCommand, SafeCommand, SensorSample, SupervisorState};
 use horton_safety::Supervisor;
 use pairing::Pairing;
+use sensor_watch::{Answered, SensorWatch};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
@@ -101,12 +105,16 @@ fn run(args: Args) -> Result<(), (u8, String)> {
         supervisor.disarm();
     }
     let waiter = Waiter::new().map_err(bus_err)?;
-    let _a = waiter.attach(&sensor_sub).map_err(bus_err)?;
-    let _b = waiter.attach(&pose_sub).map_err(bus_err)?;
-    let _c = waiter.attach(&arm_sub).map_err(bus_err)?;
+    let _pose_wakes = waiter.attach(&pose_sub).map_err(bus_err)?;
+    let _arm_wakes = waiter.attach(&arm_sub).map_err(bus_err)?;
+    let mut sensor_wakes = Some(waiter.attach(&sensor_sub).map_err(bus_err)?);
 
     let wait_ns = (config.supervisor.pose_cmd_wait_s * 1e9) as u64;
     let mut pairing = Pairing::new(wait_ns);
+    // In lockstep, sensor samples wake it only while the controller leaves
+    // them unanswered; in real time, always (sensor_watch.rs says why).
+    let mut watch = horton_bus::lockstep::global()
+        .map(|_| SensorWatch::new(u64::from(config.robot.period_ms) * 1_000_000, wait_ns));
     println!(
         "horton-supervisor: namespace {ns}, T_max {} C, gamma {}, bound horizon {:.4} s, {}",
         config.supervisor.t_max_c,
@@ -123,9 +131,14 @@ fn run(args: Args) -> Result<(), (u8, String)> {
     let mut published: u64 = 0;
     loop {
         let now = monotonic_ns();
-        let timeout = pairing
-            .time_left_ns(now)
-            .map_or(Duration::from_millis(100), Duration::from_nanos);
+        let timeout = [
+            pairing.time_left_ns(now),
+            watch.as_ref().and_then(|w| w.time_left_ns(now)),
+        ]
+        .into_iter()
+        .flatten()
+        .min()
+        .map_or(Duration::from_millis(100), Duration::from_nanos);
         if waiter.wait(timeout).map_err(bus_err)? == Wake::Stop {
             break;
         }
@@ -146,11 +159,24 @@ fn run(args: Args) -> Result<(), (u8, String)> {
             .drain(|c| answers.extend(pairing.on_pose_cmd(c)))
             .map_err(bus_err)?;
         answers.extend(pairing.on_time(monotonic_ns()));
+        let mut answered = Answered::default();
         for (sample, request) in answers.drain(..) {
+            answered.by_pose_cmd |= request.is_some();
+            answered.without_pose_cmd |= request.is_none();
             let cmd = supervisor.gate(&sample, request.as_ref(), monotonic_ns());
             safe_pub.send(cmd).map_err(bus_err)?;
             state_pub.send(*supervisor.state()).map_err(bus_err)?;
             published += 1;
+        }
+        if let Some(watch) = watch.as_mut() {
+            watch.after_wake(answered, monotonic_ns());
+            match (watch.listening(), sensor_wakes.is_some()) {
+                (true, false) => {
+                    sensor_wakes = Some(waiter.attach(&sensor_sub).map_err(bus_err)?);
+                }
+                (false, true) => sensor_wakes = None,
+                _ => {}
+            }
         }
     }
     println!("horton-supervisor: stopping after {published} safe commands");

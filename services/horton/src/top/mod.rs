@@ -20,7 +20,8 @@ use std::time::{Duration, Instant};
 
 /// How often the screen is redrawn, and the longest a key waits.
 const FRAME: Duration = Duration::from_millis(100);
-/// How often the launcher's state file is read (it is rewritten every 250 ms).
+/// How often the launcher's state file is read (it is rewritten on a change
+/// and every second).
 const STATE_EVERY: Duration = Duration::from_millis(250);
 
 struct Inputs {

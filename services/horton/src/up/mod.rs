@@ -18,6 +18,7 @@ use horton_exit::{BAD_CONFIG, OK, SERVICE_FAILED, VERIFY_FAILED};
 use horton_msgs::{ArmState, DriverStats, SafeCommand, SensorSample, SupervisorState};
 use machine::{Answer, ServiceSpec, Stack};
 use status::Status;
+use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
@@ -389,7 +390,8 @@ pub fn run(args: UpArgs) -> u8 {
     let mut lockstep_watch = lockstep.as_ref().map(|_| lockstep::Watch::default());
     let mut status = Status::default();
     let mut next_line = start + Duration::from_secs(1);
-    let mut next_state_write = start;
+    let mut state_writer = StateWriter::default();
+    let mut arm_notified: Option<(u32, u32)> = None;
     let mut swap_client: Option<Pending> = None;
     let mut next_status_drain = start;
     // Lockstep: simulated time may run many times faster than the wall
@@ -435,7 +437,22 @@ pub fn run(args: UpArgs) -> u8 {
         arm.armed = u32::from(stack.armed);
         arm.estop = u32::from(stack.estop);
         arm.stamp_ns = horton_bus::monotonic_ns();
-        if let Err(e) = arm_pub.send(arm) {
+        // A change wakes the supervisor at once; otherwise it reads the
+        // newest state at its next wake-up (every period while the robot
+        // streams), so the heartbeat wakes it only every 5th tick, for a
+        // supervisor with nothing else to wake it (one just started before
+        // the robot streams, or a lockstep run's readiness,
+        // docs/ARCHITECTURE.md section 11).
+        let arm_word_now = (arm.armed, arm.estop);
+        let sent =
+            if arm_notified != Some(arm_word_now) || arm.seq.is_multiple_of(ARM_WAKE_EVERY_TICKS) {
+                arm_pub
+                    .send(arm)
+                    .map(|()| arm_notified = Some(arm_word_now))
+            } else {
+                arm_pub.send_quietly(arm)
+            };
+        if let Err(e) = sent {
             eprintln!("horton: {e}");
         }
         arm.seq += 1;
@@ -455,10 +472,7 @@ pub fn run(args: UpArgs) -> u8 {
         }
 
         let now = Instant::now();
-        if now >= next_state_write {
-            write_state(&stack, &namespace, &log_dir, clock());
-            next_state_write = now + Duration::from_millis(250);
-        }
+        state_writer.write_if_due(&stack, &namespace, &log_dir, clock(), now);
         if let Some(watch) = lockstep_watch.as_mut() {
             let sim = watch.observe();
             if let Some(elapsed_s) = sim.status_due {
@@ -510,6 +524,8 @@ pub fn run(args: UpArgs) -> u8 {
     exit_code
 }
 
+/// Every how many ticks an unchanged arm_state wakes its listeners.
+const ARM_WAKE_EVERY_TICKS: u64 = 5;
 /// How often the launcher takes what its status subscribers queued: a
 /// quarter of their buffer at 1 kHz.
 const STATUS_DRAIN_EVERY: Duration = Duration::from_millis(250);
@@ -545,12 +561,28 @@ fn print_notes(stack: &mut Stack) {
     }
 }
 
-fn write_state(stack: &Stack, namespace: &str, log_dir: &Path, now: Duration) {
-    let state = state_file::LauncherState {
-        launcher_pid: std::process::id(),
-        namespace: namespace.to_string(),
-        log_dir: log_dir.display().to_string(),
-        services: stack
+/// Writes the state file (`state_file`) when a service's pid, state,
+/// restarts or last exit changed, and at least every second for the
+/// uptimes: a file rewritten every tick cost the launcher a fifth of its CPU.
+#[derive(Default)]
+struct StateWriter {
+    /// What the last file said, less the uptimes, and when it was written.
+    last: Option<(Vec<state_file::ServiceRow>, Instant)>,
+    /// Start times read from /proc, by pid (read once per process).
+    start_times: HashMap<u32, u64>,
+}
+
+impl StateWriter {
+    fn write_if_due(
+        &mut self,
+        stack: &Stack,
+        namespace: &str,
+        log_dir: &Path,
+        now: Duration,
+        wall: Instant,
+    ) {
+        let start_times = &mut self.start_times;
+        let rows: Vec<state_file::ServiceRow> = stack
             .services
             .iter()
             .map(|s| state_file::ServiceRow {
@@ -558,14 +590,46 @@ fn write_state(stack: &Stack, namespace: &str, log_dir: &Path, now: Duration) {
                 pid: s.pid,
                 state: s.state.as_str().to_string(),
                 restarts: s.restarts,
-                uptime_s: s.uptime(now).as_secs_f64(),
+                uptime_s: 0.0,
                 last_exit: s.last_exit.clone(),
-                start_time: s.pid.and_then(state_file::process_start_time),
+                start_time: s.pid.and_then(|pid| match start_times.get(&pid) {
+                    Some(&t) => Some(t),
+                    None => {
+                        // Cached only once read: a failed read is tried again.
+                        let t = state_file::process_start_time(pid)?;
+                        start_times.insert(pid, t);
+                        Some(t)
+                    }
+                }),
             })
-            .collect(),
-    };
-    if let Err(e) = state_file::write(&state) {
-        eprintln!("horton: cannot write the state file of namespace {namespace}: {e}");
+            .collect();
+        let unchanged = self.last.as_ref().is_some_and(|(last, at)| {
+            *last == rows && wall.saturating_duration_since(*at) < Duration::from_secs(1)
+        });
+        if unchanged {
+            return;
+        }
+        // A pid that is gone may come back as another process.
+        start_times.retain(|pid, _| rows.iter().any(|r| r.pid == Some(*pid)));
+        let state = state_file::LauncherState {
+            launcher_pid: std::process::id(),
+            namespace: namespace.to_string(),
+            log_dir: log_dir.display().to_string(),
+            services: rows
+                .iter()
+                .zip(&stack.services)
+                .map(|(r, s)| state_file::ServiceRow {
+                    uptime_s: s.uptime(now).as_secs_f64(),
+                    ..r.clone()
+                })
+                .collect(),
+        };
+        // A failed write is tried again on the next change or after a
+        // second, not every tick (with a message each time).
+        if let Err(e) = state_file::write(&state) {
+            eprintln!("horton: cannot write the state file of namespace {namespace}: {e}");
+        }
+        self.last = Some((rows, wall));
     }
 }
 
