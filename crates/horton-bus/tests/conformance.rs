@@ -1,7 +1,7 @@
 //! Conformance of every topic, generic over the sample type: a sample sent is
 //! received whole, the waiter wakes on it, and the publisher limits hold.
 
-use horton_bus::{Bus, TopicSample, Waiter, Wake};
+use horton_bus::{Bus, TopicSample, Waiter, Wake, WakeFd};
 use horton_msgs::{
     ArmState, DriverStats, FAULT_NO_POSE_CMD, PoseCommand, SafeCommand, SensorSample, Setpoint,
     SupervisorState, Topic, VALID_ALL_ANGLES, VALID_ALL_TEMPS,
@@ -247,4 +247,72 @@ fn a_quiet_send_is_received_without_waking_and_a_wait_names_what_woke_it() {
     );
     assert!(arm_woke, "the arm state's notification was not reported");
     assert!(start.elapsed() < Duration::from_secs(1));
+}
+
+#[test]
+fn a_wait_names_a_ready_file_descriptor_beside_a_notification_and_its_hang_up() {
+    let ns = unique_ns("watch_fd");
+    let bus = Bus::join("conformance", &ns).unwrap();
+    let stats_pub = bus.publisher::<DriverStats>().unwrap();
+    let stats_sub = bus.subscriber::<DriverStats>(8).unwrap();
+    let mut fds = [0i32; 2];
+    // SAFETY: a valid two-element array for pipe(2).
+    assert_eq!(unsafe { libc::pipe(fds.as_mut_ptr()) }, 0, "pipe failed");
+    let (read_end, write_end) = (fds[0], fds[1]);
+    let fd = WakeFd::new(read_end).unwrap();
+    let waiter = Waiter::new().unwrap();
+    let fd_attached = waiter.attach_fd(&fd).unwrap();
+    let stats_attached = waiter.attach(&stats_sub).unwrap();
+    let write_byte = || {
+        // SAFETY: one byte from a valid buffer to an open pipe.
+        assert_eq!(
+            unsafe { libc::write(write_end, [7u8].as_ptr().cast(), 1) },
+            1
+        );
+    };
+    let read_byte = || {
+        let mut b = [0u8; 1];
+        // SAFETY: one byte into a valid buffer from an open pipe.
+        unsafe { libc::read(read_end, b.as_mut_ptr().cast(), 1) }
+    };
+
+    // Both ready at once: each is named when watched.
+    stats_pub.send(DriverStats::default()).unwrap();
+    write_byte();
+    let (_, fd_woke) = waiter
+        .wait_watching(Duration::from_secs(2), Some(&fd_attached))
+        .unwrap();
+    let (_, stats_woke) = waiter
+        .wait_watching(Duration::from_secs(2), Some(&stats_attached))
+        .unwrap();
+    assert!(
+        fd_woke,
+        "the readable pipe was not reported beside the notification"
+    );
+    assert!(
+        stats_woke,
+        "the notification was not reported beside the readable pipe"
+    );
+
+    // Read and drained: nothing is ready, and the pipe is not named.
+    assert_eq!(read_byte(), 1);
+    assert_eq!(stats_sub.drain(|_| ()).unwrap(), 1);
+    let (_, fd_woke) = waiter
+        .wait_watching(Duration::from_millis(50), Some(&fd_attached))
+        .unwrap();
+    assert!(!fd_woke, "an empty pipe was reported ready");
+
+    // The other end closed: the hang-up wakes the wait and names the pipe.
+    // SAFETY: closing the write end we opened.
+    unsafe { libc::close(write_end) };
+    let start = Instant::now();
+    let (_, fd_woke) = waiter
+        .wait_watching(Duration::from_secs(2), Some(&fd_attached))
+        .unwrap();
+    assert!(fd_woke, "the hang-up was not reported");
+    assert!(start.elapsed() < Duration::from_secs(1));
+    assert_eq!(read_byte(), 0, "a hung-up pipe reads end of file");
+    drop(fd_attached);
+    // SAFETY: closing the read end we opened, after its attachment is gone.
+    unsafe { libc::close(read_end) };
 }

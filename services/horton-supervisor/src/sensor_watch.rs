@@ -5,10 +5,14 @@
 //! driver hands a sample to the subscribers before it wakes any. Waking for
 //! the sample as well costs one wake-up per period, on the chain that sets
 //! a lockstep run's speed. But a sample's wait (`pose_cmd_wait_s`) counts
-//! from its arrival, which a supervisor that slept through it knows only
-//! where time stands still between a sample's arrival and its command: on
-//! the lockstep clock (docs/ARCHITECTURE.md section 11), where the time it
-//! takes a sample is its arrival. In real time it always listens.
+//! from when the supervisor takes it, which is its arrival only for a
+//! supervisor woken by it. On the lockstep clock (docs/ARCHITECTURE.md
+//! section 11) the time stands still from a sensor frame reaching the host
+//! until the host's next command frame (or 1 s of wall time): in a run
+//! where every frame is answered, that is the sample's own answer, so the
+//! time it is taken at is its arrival. With line faults or a hold-back
+//! window, the driver's keep-alive can release the clock first and the wait
+//! is then approximate, by up to a period. In real time it always listens.
 //!
 //! - **Listening** (at start, and from the first sample answered without a
 //!   pose command): it wakes for every sample.
@@ -35,8 +39,7 @@ pub struct Answered {
 #[derive(Debug, Clone)]
 pub struct SensorWatch {
     /// `period + min(pose_cmd_wait_s, period)`: how long after an answer
-    /// the next is overdue. A sample never waits past the next one, and a
-    /// longer deadline would let the queue (16 samples) overflow.
+    /// the next is overdue (a sample never waits past the next one).
     overdue_ns: u64,
     /// `None`: listening. `Some(t)`: answered; the next answer is overdue at `t`.
     overdue_at_ns: Option<u64>,

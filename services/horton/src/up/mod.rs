@@ -439,10 +439,8 @@ pub fn run(args: UpArgs) -> u8 {
         arm.stamp_ns = horton_bus::monotonic_ns();
         // A change wakes the supervisor at once; otherwise it reads the
         // newest state at its next wake-up (every period while the robot
-        // streams), so the heartbeat wakes it only every 5th tick, for a
-        // supervisor with nothing else to wake it (one just started before
-        // the robot streams, or a lockstep run's readiness,
-        // docs/ARCHITECTURE.md section 11).
+        // streams, else its own 100-ms timeout), so the heartbeat wakes the
+        // listeners only every 5th tick, for one that waits on nothing else.
         let arm_word_now = (arm.armed, arm.estop);
         let sent =
             if arm_notified != Some(arm_word_now) || arm.seq.is_multiple_of(ARM_WAKE_EVERY_TICKS) {
@@ -563,7 +561,8 @@ fn print_notes(stack: &mut Stack) {
 
 /// Writes the state file (`state_file`) when a service's pid, state,
 /// restarts or last exit changed, and at least every second for the
-/// uptimes: a file rewritten every tick cost the launcher a fifth of its CPU.
+/// uptimes: rewriting it every 250 ms, with a /proc read per service, was
+/// a fifth of the launcher's CPU (perf).
 #[derive(Default)]
 struct StateWriter {
     /// What the last file said, less the uptimes, and when it was written.
