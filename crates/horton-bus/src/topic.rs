@@ -203,9 +203,7 @@ pub struct BusPublisher<T: TopicSample> {
 impl<T: TopicSample> BusPublisher<T> {
     /// Sends a copy of `value` and notifies the topic's listeners.
     pub fn send(&self, value: T) -> Result<(), BusError> {
-        self.port
-            .send_copy(value)
-            .map_err(|e| BusError::new(format!("cannot send on {}: {e:?}", self.name)))?;
+        self.send_quietly(value)?;
         self.notifier
             .notify()
             .map_err(|e| BusError::new(format!("cannot notify {}: {e:?}", self.name)))?;

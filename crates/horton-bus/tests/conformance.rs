@@ -194,6 +194,11 @@ fn a_slow_subscriber_loses_oldest_samples_and_never_blocks_the_publisher() {
     assert_eq!(seqs, vec![96, 97, 98, 99]);
 }
 
+/// Waits up to `timeout`; whether `watched` was among what woke it.
+fn woke(waiter: &Waiter, timeout: Duration, watched: &horton_bus::Attachment<'_, '_>) -> bool {
+    waiter.wait_watching(timeout, Some(watched)).unwrap().1
+}
+
 #[test]
 fn a_quiet_send_is_received_without_waking_and_a_wait_names_what_woke_it() {
     let ns = unique_ns("quiet");
@@ -228,19 +233,13 @@ fn a_quiet_send_is_received_without_waking_and_a_wait_names_what_woke_it() {
     // A notified sample of another topic wakes the wait, which says the
     // watched attachment was not the one; then the watched one is named.
     stats_pub.send(DriverStats::default()).unwrap();
-    let (_, arm_woke) = waiter
-        .wait_watching(Duration::from_secs(2), Some(&arm_attached))
-        .unwrap();
+    let arm_woke = woke(&waiter, Duration::from_secs(2), &arm_attached);
     assert!(!arm_woke, "only the driver stats were notified");
     assert_eq!(stats_sub.drain(|_| ()).unwrap(), 1);
     arm_pub.send(ArmState::default()).unwrap();
     let start = Instant::now();
-    let (_, stats_woke) = waiter
-        .wait_watching(Duration::from_secs(2), Some(&stats_attached))
-        .unwrap();
-    let (_, arm_woke) = waiter
-        .wait_watching(Duration::from_secs(2), Some(&arm_attached))
-        .unwrap();
+    let stats_woke = woke(&waiter, Duration::from_secs(2), &stats_attached);
+    let arm_woke = woke(&waiter, Duration::from_secs(2), &arm_attached);
     assert!(
         !stats_woke,
         "the arm state was notified, not the driver stats"
@@ -279,12 +278,8 @@ fn a_wait_names_a_ready_file_descriptor_beside_a_notification_and_its_hang_up() 
     // Both ready at once: each is named when watched.
     stats_pub.send(DriverStats::default()).unwrap();
     write_byte();
-    let (_, fd_woke) = waiter
-        .wait_watching(Duration::from_secs(2), Some(&fd_attached))
-        .unwrap();
-    let (_, stats_woke) = waiter
-        .wait_watching(Duration::from_secs(2), Some(&stats_attached))
-        .unwrap();
+    let fd_woke = woke(&waiter, Duration::from_secs(2), &fd_attached);
+    let stats_woke = woke(&waiter, Duration::from_secs(2), &stats_attached);
     assert!(
         fd_woke,
         "the readable pipe was not reported beside the notification"
@@ -297,18 +292,14 @@ fn a_wait_names_a_ready_file_descriptor_beside_a_notification_and_its_hang_up() 
     // Read and drained: nothing is ready, and the pipe is not named.
     assert_eq!(read_byte(), 1);
     assert_eq!(stats_sub.drain(|_| ()).unwrap(), 1);
-    let (_, fd_woke) = waiter
-        .wait_watching(Duration::from_millis(50), Some(&fd_attached))
-        .unwrap();
+    let fd_woke = woke(&waiter, Duration::from_millis(50), &fd_attached);
     assert!(!fd_woke, "an empty pipe was reported ready");
 
     // The other end closed: the hang-up wakes the wait and names the pipe.
     // SAFETY: closing the write end we opened.
     unsafe { libc::close(write_end) };
     let start = Instant::now();
-    let (_, fd_woke) = waiter
-        .wait_watching(Duration::from_secs(2), Some(&fd_attached))
-        .unwrap();
+    let fd_woke = woke(&waiter, Duration::from_secs(2), &fd_attached);
     assert!(fd_woke, "the hang-up was not reported");
     assert!(start.elapsed() < Duration::from_secs(1));
     assert_eq!(read_byte(), 0, "a hung-up pipe reads end of file");
