@@ -155,14 +155,34 @@ fn run(args: &Args) -> anyhow::Result<()> {
             let tag = std::process::id() * 8 + i as u32;
             let dir = run_dir.join("peers").join(t.name());
             match peers::run_chain(&exe, t, &dir, tag, PEER_PERIOD_US, peer_seconds) {
-                Ok(record) => peer_results.push(PeerResult {
-                    transport: t,
-                    round_trip: stats::Percentiles::of_ns(&record.round_trip_ns),
-                    lost: record.lost,
-                    p50_ratio: None,
-                    p99_ratio: None,
-                    error: None,
-                }),
+                Ok(record) => {
+                    eprintln!(
+                        "horton-bench: {} answered first after {:.0} ms; {} round trips, {} lost",
+                        t.name(),
+                        record.connect_ms,
+                        record.round_trip_ns.len(),
+                        record.lost
+                    );
+                    let round_trip = stats::Percentiles::of_ns(&record.round_trip_ns);
+                    // A run with no figure says why instead of leaving a null.
+                    let error = round_trip.is_none().then(|| {
+                        format!(
+                            "no round trip completed in the {peer_seconds} s counted ({} lost)",
+                            record.lost
+                        )
+                    });
+                    if let Some(e) = &error {
+                        failures.push(format!("peers over {}: {e}", t.name()));
+                    }
+                    peer_results.push(PeerResult {
+                        transport: t,
+                        round_trip,
+                        lost: record.lost,
+                        p50_ratio: None,
+                        p99_ratio: None,
+                        error,
+                    })
+                }
                 Err(e) => {
                     failures.push(format!("peers over {}: {e:#}", t.name()));
                     peer_results.push(PeerResult {

@@ -147,7 +147,7 @@ pub fn markdown(r: &Report) -> String {
         let _ = writeln!(
             s,
             "\nThe same chain with nothing but the transport (driver -> controller -> supervisor -> driver, three processes, \
-             96/64/152-byte samples, event-driven waits), one round trip every {} us for {} s after 1 s of warm-up; \
+             96/64/152-byte samples, event-driven waits), one round trip every {} us for {} s after the chain first answers and 1 s of warm-up; \
              round trip in microseconds, ratios to iceoryx2 in this run:\n",
             r.settings.peer_period_us, r.settings.peer_seconds
         );

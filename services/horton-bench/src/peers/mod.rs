@@ -24,6 +24,9 @@ use std::time::{Duration, Instant};
 
 /// The driver waits this long for an answer before counting it lost.
 const ANSWER_TIMEOUT: Duration = Duration::from_millis(200);
+/// How long the chain may take to answer its first sample (Zenoh's
+/// discovery on a loaded machine takes seconds) before the run fails.
+const CONNECT_TIMEOUT: Duration = Duration::from_secs(20);
 /// Marks the last sample: each hop passes it on and exits.
 const STOP_SEQ: u64 = u64::MAX;
 
@@ -77,7 +80,8 @@ pub struct PeerArgs {
     pub period_us: u64,
     #[arg(long, default_value_t = 10.0)]
     pub seconds: f64,
-    /// Round trips in the first this-many seconds are not counted (connections settle).
+    /// Round trips in the first this-many seconds after the chain first
+    /// answers are not counted (connections settle).
     #[arg(long, default_value_t = 1.0)]
     pub warmup_s: f64,
 }
@@ -87,6 +91,8 @@ pub struct PeerArgs {
 pub struct ChainRecord {
     pub round_trip_ns: Vec<u64>,
     pub lost: u64,
+    /// From the driver's start to the chain's first answer.
+    pub connect_ms: f64,
 }
 
 #[derive(Debug, Serialize)]
@@ -135,45 +141,45 @@ pub(crate) fn run_driver(
 ) -> anyhow::Result<()> {
     let period = Duration::from_micros(args.period_us);
     let start = Instant::now();
-    let warm_end = start + Duration::from_secs_f64(args.warmup_s);
+    let mut seq = 0u64;
+    // The clock starts when the chain first answers, not when this process
+    // does: a transport still connecting would otherwise lose the whole
+    // counted window on a slow machine and leave no figure at all.
+    loop {
+        if start.elapsed() > CONNECT_TIMEOUT {
+            bail!(
+                "no answer through the chain within {} s of {seq} samples sent: the peers never connected",
+                CONNECT_TIMEOUT.as_secs()
+            );
+        }
+        let (sent_at, stamp_ns) = send_sample(hop, seq)?;
+        let probe_deadline = sent_at + period.max(Duration::from_millis(50));
+        let answered = await_answer(hop, seq, stamp_ns, probe_deadline)?.is_some();
+        seq += 1;
+        if answered {
+            break;
+        }
+    }
+    let connected = Instant::now();
+    let warm_end = connected + Duration::from_secs_f64(args.warmup_s);
     let end = warm_end + Duration::from_secs_f64(args.seconds);
     let mut record = ChainRecord {
         round_trip_ns: Vec::new(),
         lost: 0,
+        connect_ms: (connected - start).as_secs_f64() * 1e3,
     };
-    let mut next = start;
-    let mut seq = 0u64;
+    let mut next = connected;
     while next < end {
         next += period;
         if let Some(nap) = next.checked_duration_since(Instant::now()) {
             std::thread::sleep(nap);
         }
-        let mut sensor: SensorSample = zeroed();
-        sensor.seq = seq;
-        sensor.stamp_ns = monotonic_ns();
-        let sent_at = Instant::now();
-        hop.send(&sensor)?;
+        let (sent_at, stamp_ns) = send_sample(hop, seq)?;
         let counted = sent_at >= warm_end;
-        let deadline = sent_at + ANSWER_TIMEOUT;
-        loop {
-            let left = deadline.saturating_duration_since(Instant::now());
-            match hop.recv(left)? {
-                Some(answer) if answer.sensor_seq == seq => {
-                    if counted {
-                        record
-                            .round_trip_ns
-                            .push(monotonic_ns().saturating_sub(sensor.stamp_ns));
-                    }
-                    break;
-                }
-                Some(_) => continue,
-                None => {
-                    if counted {
-                        record.lost += 1;
-                    }
-                    break;
-                }
-            }
+        match await_answer(hop, seq, stamp_ns, sent_at + ANSWER_TIMEOUT)? {
+            Some(round_trip_ns) if counted => record.round_trip_ns.push(round_trip_ns),
+            None if counted => record.lost += 1,
+            _ => {}
         }
         seq += 1;
     }
@@ -184,14 +190,52 @@ pub(crate) fn run_driver(
     Ok(())
 }
 
+/// Sends sample `seq`, stamped now; returns when it was sent and its stamp.
+fn send_sample(
+    hop: &mut impl Hop<SafeCommand, SensorSample>,
+    seq: u64,
+) -> anyhow::Result<(Instant, u64)> {
+    let mut sensor: SensorSample = zeroed();
+    sensor.seq = seq;
+    sensor.stamp_ns = monotonic_ns();
+    let sent_at = Instant::now();
+    hop.send(&sensor)?;
+    Ok((sent_at, sensor.stamp_ns))
+}
+
+/// The round trip of sample `seq` (stamped `stamp_ns`) in ns, or `None` if
+/// its answer did not come by `deadline`; answers to earlier samples are
+/// passed over.
+fn await_answer(
+    hop: &mut impl Hop<SafeCommand, SensorSample>,
+    seq: u64,
+    stamp_ns: u64,
+    deadline: Instant,
+) -> anyhow::Result<Option<u64>> {
+    loop {
+        let left = deadline.saturating_duration_since(Instant::now());
+        match hop.recv(left)? {
+            Some(answer) if answer.sensor_seq == seq => {
+                return Ok(Some(monotonic_ns().saturating_sub(stamp_ns)));
+            }
+            Some(_) => continue,
+            None => return Ok(None),
+        }
+    }
+}
+
 /// A middle or last hop: answer each input at once, pass the stop on.
 pub(crate) fn relay<In, Out>(
     hop: &mut impl Hop<In, Out>,
     answer: impl Fn(&In) -> (Out, bool),
 ) -> anyhow::Result<()> {
+    // Until the first input the peers may still be connecting: wait as long
+    // as the driver would; after it, five quiet seconds end the chain.
+    let mut quiet_limit = CONNECT_TIMEOUT + Duration::from_secs(5);
     loop {
-        match hop.recv(Duration::from_secs(5)) {
+        match hop.recv(quiet_limit) {
             Ok(Some(input)) => {
+                quiet_limit = Duration::from_secs(5);
                 let (out, last) = answer(&input);
                 let sent = hop.send(&out);
                 if last {
