@@ -5,7 +5,9 @@
 //! relative to the repository root),
 //! runs `horton up --lockstep --duration 130` on config/horton.toml in its
 //! own namespace a few times, and prints each run's wall time, the share the
-//! simulator spent waiting for the stack's answers, and the machine's load.
+//! simulator spent waiting for the stack's answers, the CPU the stack used
+//! (so a run bound by its wake-ups, the cores mostly idle, tells itself
+//! from one bound by computation), and the machine's load.
 //! It judges nothing: a number to watch, not a test.
 
 use std::path::{Path, PathBuf};
@@ -47,6 +49,16 @@ fn options() -> Result<Options, String> {
         return Err("--runs must be >= 1 and --seconds > 0".into());
     }
     Ok(o)
+}
+
+/// CPU time (user, system) of the terminated and reaped descendants so far:
+/// the launcher reaps the stack's processes, and this bench the launcher.
+fn children_cpu_s() -> (f64, f64) {
+    // SAFETY: getrusage fills the struct we own.
+    let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
+    unsafe { libc::getrusage(libc::RUSAGE_CHILDREN, &mut usage) };
+    let s = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
+    (s(usage.ru_utime), s(usage.ru_stime))
 }
 
 fn load_average() -> String {
@@ -125,8 +137,16 @@ fn main() -> ExitCode {
         eprintln!("lockstep bench: cannot write {}: {e}", config.display());
         return ExitCode::FAILURE;
     }
+    let period_s = match horton_config::load(&config) {
+        Ok(c) => c.robot.period_s(),
+        Err(e) => {
+            eprintln!("lockstep bench: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     println!(
-        "lockstep bench: {} s simulated per run, binaries in {}, load before {}",
+        "lockstep bench: {} s simulated per run, binaries in {}, {cores} cores, load before {}",
         o.seconds,
         bin_dir.display(),
         load_average()
@@ -134,6 +154,7 @@ fn main() -> ExitCode {
     let mut walls = Vec::new();
     for run in 0..o.runs {
         let log_dir = dir.join(format!("run{run}"));
+        let cpu_before = children_cpu_s();
         let out = Command::new(bin_dir.join("horton"))
             .arg("up")
             .arg("--lockstep")
@@ -164,11 +185,21 @@ fn main() -> ExitCode {
             return ExitCode::FAILURE;
         };
         let (waited, late) = sim_waits(&log_dir).unwrap_or((f64::NAN, 0));
+        let cpu_after = children_cpu_s();
+        let (user_s, sys_s) = (cpu_after.0 - cpu_before.0, cpu_after.1 - cpu_before.1);
+        // The launcher's whole run (start-up and shutdown too) against the
+        // wall time of the run alone: an upper bound on the cores' share.
+        let busy_percent = (user_s + sys_s) / (wall * cores as f64) * 100.0;
         println!(
-            "lockstep bench: run {run}: {} s simulated in {wall:.2} s wall ({:.0} x real time), \
-             {waited:.2} s of it the simulator waiting for the stack's answers, {late} answers late; load {}",
+            "lockstep bench: run {run}: {} s simulated in {wall:.2} s wall ({:.0} x real time, \
+             {:.0} us per {:.0}-ms period), {waited:.2} s of it the simulator waiting for the stack's answers, \
+             {late} answers late; the stack's CPU {:.2} s (user {user_s:.2}, system {sys_s:.2}), \
+             at most {busy_percent:.0} % of the {cores} cores; load {}",
             o.seconds,
             o.seconds / wall,
+            wall / (o.seconds / period_s) * 1e6,
+            period_s * 1e3,
+            user_s + sys_s,
             load_average()
         );
         walls.push(wall);
