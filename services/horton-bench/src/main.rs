@@ -155,7 +155,10 @@ fn run(args: &Args) -> anyhow::Result<()> {
             let tag = std::process::id() * 8 + i as u32;
             let dir = run_dir.join("peers").join(t.name());
             match peers::run_chain(&exe, t, &dir, tag, PEER_PERIOD_US, peer_seconds) {
-                Ok(record) => {
+                Ok(peers::ChainRun {
+                    record,
+                    cpu_percent,
+                }) => {
                     eprintln!(
                         "horton-bench: {} answered first after {:.0} ms; {} round trips, {} lost",
                         t.name(),
@@ -178,6 +181,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
                         transport: t,
                         round_trip,
                         lost: record.lost,
+                        cpu_percent,
                         p50_ratio: None,
                         p99_ratio: None,
                         error,
@@ -189,6 +193,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
                         transport: t,
                         round_trip: None,
                         lost: 0,
+                        cpu_percent: Default::default(),
                         p50_ratio: None,
                         p99_ratio: None,
                         error: Some(format!("{e:#}")),

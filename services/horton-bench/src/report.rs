@@ -148,19 +148,19 @@ pub fn markdown(r: &Report) -> String {
             s,
             "\nThe same chain with nothing but the transport (driver -> controller -> supervisor -> driver, three processes, \
              96/64/152-byte samples, event-driven waits), one round trip every {} us for {} s after the chain first answers and 1 s of warm-up; \
-             round trip in microseconds, ratios to iceoryx2 in this run:\n",
+             round trip in microseconds, ratios to iceoryx2 in this run, and each peer's CPU (% of one core, every thread) over the counted periods:\n",
             r.settings.peer_period_us, r.settings.peer_seconds
         );
         let _ = writeln!(
             s,
-            "| transport | p50 | p99 | p99.9 | max | lost | p50 / iceoryx2 | p99 / iceoryx2 |"
+            "| transport | p50 | p99 | p99.9 | max | lost | p50 / iceoryx2 | p99 / iceoryx2 | CPU % driver / controller / supervisor (sum) |"
         );
-        let _ = writeln!(s, "|---|---|---|---|---|---|---|---|");
+        let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|");
         for p in &r.peers {
             let rt = p.round_trip;
             let _ = writeln!(
                 s,
-                "| {} | {} | {} | {} | {} | {} | {} | {} |",
+                "| {} | {} | {} | {} | {} | {} | {} | {} | {} |",
                 p.transport.name(),
                 opt(rt, |x| f1(x.p50_us)),
                 opt(rt, |x| f1(x.p99_us)),
@@ -169,6 +169,7 @@ pub fn markdown(r: &Report) -> String {
                 p.lost,
                 opt(p.p50_ratio, |v| format!("{v:.2}")),
                 opt(p.p99_ratio, |v| format!("{v:.2}")),
+                peer_cpu(&p.cpu_percent),
             );
         }
     }
@@ -179,4 +180,20 @@ pub fn markdown(r: &Report) -> String {
         }
     }
     s
+}
+
+/// "d / c / s (sum)" of a chain's CPU per role, or "-" if not measured.
+fn peer_cpu(cpu: &std::collections::BTreeMap<String, f64>) -> String {
+    let roles = ["driver", "controller", "supervisor"];
+    let values: Option<Vec<f64>> = roles.iter().map(|r| cpu.get(*r).copied()).collect();
+    match values {
+        Some(v) => format!(
+            "{:.2} / {:.2} / {:.2} ({:.2})",
+            v[0],
+            v[1],
+            v[2],
+            v.iter().sum::<f64>()
+        ),
+        None => "-".into(),
+    }
 }

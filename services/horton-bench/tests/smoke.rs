@@ -1,5 +1,6 @@
 //! The benchmark end to end, briefly: 4 s of the stack at 100 Hz (one
-//! supervisor kill) and 1 s per peer transport; bench.json must hold every
+//! supervisor kill) and 1 s per peer transport (round trips and each
+//! peer's CPU); bench.json must hold every
 //! figure, each finite and positive. Judges no timing: it only checks that
 //! every number was measured.
 
@@ -134,6 +135,12 @@ fn a_short_benchmark_measures_every_figure() {
         positive(&p["round_trip"]["p99_us"], &format!("{name} p99"));
         positive(&p["p50_ratio"], &format!("{name} p50 ratio"));
         positive(&p["p99_ratio"], &format!("{name} p99 ratio"));
+        for role in ["driver", "controller", "supervisor"] {
+            positive(
+                &p["cpu_percent"][role],
+                &format!("{name} {role} peer's CPU"),
+            );
+        }
     }
     assert!(json["failures"].as_array().unwrap().is_empty());
     let _ = std::fs::remove_dir_all(&run);

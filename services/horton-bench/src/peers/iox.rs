@@ -61,10 +61,10 @@ pub fn run(args: &PeerArgs) -> anyhow::Result<()> {
     match args.role {
         Role::Driver => with_hop::<SafeCommand, SensorSample>(&bus, |h| super::run_driver(args, h)),
         Role::Controller => with_hop::<SensorSample, PoseCommand>(&bus, |h| {
-            super::relay(h, super::controller_answer)
+            super::relay(args, h, super::controller_answer)
         }),
         Role::Supervisor => with_hop::<PoseCommand, SafeCommand>(&bus, |h| {
-            super::relay(h, super::supervisor_answer)
+            super::relay(args, h, super::supervisor_answer)
         }),
     }
 }

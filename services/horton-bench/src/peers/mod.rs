@@ -4,6 +4,10 @@
 //! (152 B), each process sleeping until its input arrives. The driver
 //! publishes a sample every period and times the round trip to the answer.
 //!
+//! Each peer also measures its own CPU (getrusage, every thread) over the
+//! counted periods, so the stack's CPU per process has the transport's own
+//! cost beside it.
+//!
 //! Transports: iceoryx2 through horton-bus (publish-subscribe + event, the
 //! stack's own code), Unix domain stream sockets (blocking reads), Zenoh in
 //! peer mode over TCP on loopback, and Zenoh with its shared-memory buffers.
@@ -18,6 +22,7 @@ use anyhow::{Context, bail};
 use horton_bus::monotonic_ns;
 use horton_msgs::{PoseCommand, SafeCommand, SensorSample};
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -29,6 +34,10 @@ const ANSWER_TIMEOUT: Duration = Duration::from_millis(200);
 const CONNECT_TIMEOUT: Duration = Duration::from_secs(20);
 /// Marks the last sample: each hop passes it on and exits.
 const STOP_SEQ: u64 = u64::MAX;
+/// How long a relay stays after passing the stop on.
+const STOP_LINGER: Duration = Duration::from_millis(300);
+/// How long the driver waits for the stop to come back before sending it again.
+const STOP_ECHO_WAIT: Duration = Duration::from_millis(500);
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize)]
 #[serde(rename_all = "kebab-case")]
@@ -63,6 +72,17 @@ pub enum Role {
     Supervisor,
 }
 
+impl Role {
+    pub const ALL: [Role; 3] = [Role::Driver, Role::Controller, Role::Supervisor];
+    pub fn name(self) -> &'static str {
+        match self {
+            Role::Driver => "driver",
+            Role::Controller => "controller",
+            Role::Supervisor => "supervisor",
+        }
+    }
+}
+
 /// What one peer process needs to know.
 #[derive(Debug, Clone, clap::Args)]
 pub struct PeerArgs {
@@ -95,11 +115,29 @@ pub struct ChainRecord {
     pub connect_ms: f64,
 }
 
+/// One peer's CPU over the periods it counted, written as `<role>.cpu.json`.
+#[derive(Debug, Serialize, Deserialize)]
+pub struct PeerCpu {
+    pub cpu_ns: u64,
+    pub periods: u64,
+}
+
+/// What a chain run measured.
+#[derive(Debug)]
+pub struct ChainRun {
+    pub record: ChainRecord,
+    /// Per role (driver, controller, supervisor): % of one core.
+    pub cpu_percent: BTreeMap<String, f64>,
+}
+
 #[derive(Debug, Serialize)]
 pub struct PeerResult {
     pub transport: Transport,
     pub round_trip: Option<Percentiles>,
     pub lost: u64,
+    /// Per role, % of one core over the counted periods (getrusage of
+    /// every thread of the peer, user + system).
+    pub cpu_percent: BTreeMap<String, f64>,
     /// p50 and p99 over iceoryx2's, in this run.
     pub p50_ratio: Option<f64>,
     pub p99_ratio: Option<f64>,
@@ -112,6 +150,43 @@ pub trait Hop<In, Out> {
     fn send(&mut self, value: &Out) -> anyhow::Result<()>;
     /// The next input within `timeout`; `None` on timeout; Err when the upstream is gone.
     fn recv(&mut self, timeout: Duration) -> anyhow::Result<Option<In>>;
+}
+
+/// This process's CPU time so far, every thread, user + system, in ns.
+fn self_cpu_ns() -> u64 {
+    // SAFETY: getrusage fills the struct we own.
+    let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
+    unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut usage) };
+    let ns = |t: libc::timeval| t.tv_sec as u64 * 1_000_000_000 + t.tv_usec as u64 * 1_000;
+    ns(usage.ru_utime) + ns(usage.ru_stime)
+}
+
+/// CPU from a start mark to the end, over the periods counted between.
+#[derive(Default)]
+struct CpuWindow {
+    start_ns: Option<u64>,
+    periods: u64,
+}
+
+impl CpuWindow {
+    /// Starts the window (once).
+    fn start(&mut self) {
+        self.start_ns.get_or_insert_with(self_cpu_ns);
+    }
+    fn count_period(&mut self) {
+        if self.start_ns.is_some() {
+            self.periods += 1;
+        }
+    }
+    fn write(&self, dir: &Path, role: Role) -> anyhow::Result<()> {
+        let cpu = PeerCpu {
+            cpu_ns: self.start_ns.map_or(0, |s| self_cpu_ns().saturating_sub(s)),
+            periods: self.periods,
+        };
+        let path = dir.join(format!("{}.cpu.json", role.name()));
+        std::fs::write(&path, serde_json::to_vec(&cpu)?)
+            .with_context(|| format!("cannot write {}", path.display()))
+    }
 }
 
 /// A zeroed sample (every message type is plain integers and floats).
@@ -168,11 +243,16 @@ pub(crate) fn run_driver(
         lost: 0,
         connect_ms: (connected - start).as_secs_f64() * 1e3,
     };
+    let mut cpu = CpuWindow::default();
     let mut next = connected;
     while next < end {
         next += period;
         if let Some(nap) = next.checked_duration_since(Instant::now()) {
             std::thread::sleep(nap);
+        }
+        if next >= warm_end {
+            cpu.start();
+            cpu.count_period();
         }
         let (sent_at, stamp_ns) = send_sample(hop, seq)?;
         let counted = sent_at >= warm_end;
@@ -185,7 +265,26 @@ pub(crate) fn run_driver(
     }
     let mut stop: SensorSample = zeroed();
     stop.seq = STOP_SEQ;
-    let _ = hop.send(&stop);
+    cpu.write(&args.dir, Role::Driver)?;
+    // Wait for the stop to come back round: each relay writes its CPU
+    // figure before it passes the stop on, and a transport whose buffers
+    // live in this process (Zenoh's shared memory) would lose a stop still
+    // in flight when it exits.
+    for _ in 0..3 {
+        if hop.send(&stop).is_err() {
+            break;
+        }
+        if await_answer(
+            hop,
+            STOP_SEQ,
+            monotonic_ns(),
+            Instant::now() + STOP_ECHO_WAIT,
+        )?
+        .is_some()
+        {
+            break;
+        }
+    }
     std::fs::write(args.dir.join("record.json"), serde_json::to_vec(&record)?)?;
     Ok(())
 }
@@ -224,11 +323,17 @@ fn await_answer(
     }
 }
 
-/// A middle or last hop: answer each input at once, pass the stop on.
+/// A middle or last hop: answer each input at once, pass the stop on. Its
+/// CPU counts from the input a warm-up after its first (the driver's
+/// counted window, within a period or two) to the stop.
 pub(crate) fn relay<In, Out>(
+    args: &PeerArgs,
     hop: &mut impl Hop<In, Out>,
     answer: impl Fn(&In) -> (Out, bool),
 ) -> anyhow::Result<()> {
+    let warmup_inputs = (args.warmup_s * 1e6 / args.period_us.max(1) as f64).ceil() as u64;
+    let mut inputs = 0u64;
+    let mut cpu = CpuWindow::default();
     // Until the first input the peers may still be connecting: wait as long
     // as the driver would; after it, five quiet seconds end the chain.
     let mut quiet_limit = CONNECT_TIMEOUT + Duration::from_secs(5);
@@ -237,11 +342,21 @@ pub(crate) fn relay<In, Out>(
             Ok(Some(input)) => {
                 quiet_limit = Duration::from_secs(5);
                 let (out, last) = answer(&input);
-                let sent = hop.send(&out);
                 if last {
+                    cpu.write(&args.dir, args.role)?;
+                    let _ = hop.send(&out);
+                    // Stay a moment: a transport whose buffers live in the
+                    // sender (Zenoh's shared memory) loses a stop still in
+                    // flight when its sender exits.
+                    let _ = hop.recv(STOP_LINGER);
                     return Ok(());
                 }
-                sent?;
+                if inputs == warmup_inputs {
+                    cpu.start();
+                }
+                cpu.count_period();
+                inputs += 1;
+                hop.send(&out)?;
             }
             // Five quiet seconds or the upstream gone: the chain is over.
             Ok(None) | Err(_) => return Ok(()),
@@ -291,7 +406,7 @@ pub fn run_chain(
     tag: u32,
     period_us: u64,
     seconds: f64,
-) -> anyhow::Result<ChainRecord> {
+) -> anyhow::Result<ChainRun> {
     std::fs::create_dir_all(dir)?;
     let spawn = |role: &str| {
         Command::new(exe)
@@ -341,5 +456,31 @@ pub fn run_chain(
         );
     }
     let text = std::fs::read(dir.join("record.json"))?;
-    Ok(serde_json::from_slice(&text)?)
+    let record = serde_json::from_slice(&text)?;
+    let mut cpu_percent = BTreeMap::new();
+    for role in Role::ALL {
+        let path = dir.join(format!("{}.cpu.json", role.name()));
+        let text = std::fs::read(&path).with_context(|| {
+            format!(
+                "the {} {} peer left no CPU figure ({})",
+                transport.name(),
+                role.name(),
+                path.display()
+            )
+        })?;
+        let cpu: PeerCpu = serde_json::from_slice(&text)?;
+        if cpu.periods == 0 {
+            bail!(
+                "the {} {} peer counted no period",
+                transport.name(),
+                role.name()
+            );
+        }
+        let percent = cpu.cpu_ns as f64 / (cpu.periods as f64 * period_us as f64 * 1e3) * 100.0;
+        cpu_percent.insert(role.name().to_string(), percent);
+    }
+    Ok(ChainRun {
+        record,
+        cpu_percent,
+    })
 }

@@ -67,11 +67,11 @@ pub fn run(args: &PeerArgs) -> anyhow::Result<()> {
         }
         Role::Controller => {
             let mut hop = open::<SensorSample, PoseCommand>(dir, "controller", "supervisor")?;
-            super::relay(&mut hop, super::controller_answer)
+            super::relay(args, &mut hop, super::controller_answer)
         }
         Role::Supervisor => {
             let mut hop = open::<PoseCommand, SafeCommand>(dir, "supervisor", "driver")?;
-            super::relay(&mut hop, super::supervisor_answer)
+            super::relay(args, &mut hop, super::supervisor_answer)
         }
     }
 }

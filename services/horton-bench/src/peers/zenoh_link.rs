@@ -142,12 +142,12 @@ pub fn run(args: &PeerArgs, shm: bool) -> anyhow::Result<()> {
         Role::Controller => {
             let mut hop =
                 open::<SensorSample, PoseCommand>(&session, args, shm, "sensor", "pose_cmd")?;
-            super::relay(&mut hop, super::controller_answer)
+            super::relay(args, &mut hop, super::controller_answer)
         }
         Role::Supervisor => {
             let mut hop =
                 open::<PoseCommand, SafeCommand>(&session, args, shm, "pose_cmd", "safe_cmd")?;
-            super::relay(&mut hop, super::supervisor_answer)
+            super::relay(args, &mut hop, super::supervisor_answer)
         }
     };
     let _ = session.close().wait();
