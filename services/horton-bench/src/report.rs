@@ -148,7 +148,7 @@ pub fn markdown(r: &Report) -> String {
             s,
             "\nThe same chain with nothing but the transport (driver -> controller -> supervisor -> driver, three processes, \
              96/64/152-byte samples, event-driven waits), one round trip every {} us for {} s after the chain first answers and 1 s of warm-up; \
-             round trip in microseconds, ratios to iceoryx2 in this run, and each peer's CPU (% of one core, every thread) over the counted periods:\n",
+             round trip in microseconds, ratios to iceoryx2 in this run, and each peer's CPU (% of one core, every thread, per second of its counted span):\n",
             r.settings.peer_period_us, r.settings.peer_seconds
         );
         let _ = writeln!(
@@ -184,8 +184,11 @@ pub fn markdown(r: &Report) -> String {
 
 /// "d / c / s (sum)" of a chain's CPU per role, or "-" if not measured.
 fn peer_cpu(cpu: &std::collections::BTreeMap<String, f64>) -> String {
-    let roles = ["driver", "controller", "supervisor"];
-    let values: Option<Vec<f64>> = roles.iter().map(|r| cpu.get(*r).copied()).collect();
+    use crate::peers::Role;
+    let values: Option<Vec<f64>> = Role::ALL
+        .iter()
+        .map(|r| cpu.get(r.name()).copied())
+        .collect();
     match values {
         Some(v) => format!(
             "{:.2} / {:.2} / {:.2} ({:.2})",

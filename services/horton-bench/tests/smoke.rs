@@ -135,12 +135,15 @@ fn a_short_benchmark_measures_every_figure() {
         positive(&p["round_trip"]["p99_us"], &format!("{name} p99"));
         positive(&p["p50_ratio"], &format!("{name} p50 ratio"));
         positive(&p["p99_ratio"], &format!("{name} p99 ratio"));
+        // A few % of a core at 100 Hz: above 100 would be a unit slip.
         for role in ["driver", "controller", "supervisor"] {
-            positive(
+            let cpu = positive(
                 &p["cpu_percent"][role],
                 &format!("{name} {role} peer's CPU"),
             );
+            assert!(cpu < 100.0, "{name} {role} peer's CPU = {cpu} % of a core");
         }
+        positive(&p["connect_ms"], &format!("{name} connect time"));
     }
     assert!(json["failures"].as_array().unwrap().is_empty());
     let _ = std::fs::remove_dir_all(&run);

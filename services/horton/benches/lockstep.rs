@@ -5,9 +5,9 @@
 //! relative to the repository root),
 //! runs `horton up --lockstep --duration 130` on config/horton.toml in its
 //! own namespace a few times, and prints each run's wall time, the share the
-//! simulator spent waiting for the stack's answers, the CPU the stack used
-//! (so a run bound by its wake-ups, the cores mostly idle, tells itself
-//! from one bound by computation), and the machine's load.
+//! simulator spent waiting for the stack's answers, the CPU its processes
+//! used (user and system: a run whose time goes to the kernel's wake-ups
+//! shows it), and the machine's load.
 //! It judges nothing: a number to watch, not a test.
 
 use std::path::{Path, PathBuf};
@@ -155,6 +155,7 @@ fn main() -> ExitCode {
     for run in 0..o.runs {
         let log_dir = dir.join(format!("run{run}"));
         let cpu_before = children_cpu_s();
+        let launched = std::time::Instant::now();
         let out = Command::new(bin_dir.join("horton"))
             .arg("up")
             .arg("--lockstep")
@@ -185,16 +186,18 @@ fn main() -> ExitCode {
             return ExitCode::FAILURE;
         };
         let (waited, late) = sim_waits(&log_dir).unwrap_or((f64::NAN, 0));
+        let launcher_wall_s = launched.elapsed().as_secs_f64();
         let cpu_after = children_cpu_s();
         let (user_s, sys_s) = (cpu_after.0 - cpu_before.0, cpu_after.1 - cpu_before.1);
-        // The launcher's whole run (start-up and shutdown too) against the
-        // wall time of the run alone: an upper bound on the cores' share.
-        let busy_percent = (user_s + sys_s) / (wall * cores as f64) * 100.0;
+        // The CPU of every process of the run, the launcher and the
+        // simulator included, over the launcher's whole run (start-up and
+        // shutdown too): the same span.
+        let cores_used = (user_s + sys_s) / launcher_wall_s;
         println!(
             "lockstep bench: run {run}: {} s simulated in {wall:.2} s wall ({:.0} x real time, \
              {:.0} us per {:.0}-ms period), {waited:.2} s of it the simulator waiting for the stack's answers, \
-             {late} answers late; the stack's CPU {:.2} s (user {user_s:.2}, system {sys_s:.2}), \
-             at most {busy_percent:.0} % of the {cores} cores; load {}",
+             {late} answers late; CPU of all its processes {:.2} s (user {user_s:.2}, system {sys_s:.2}) \
+             in the launcher's {launcher_wall_s:.2} s, {cores_used:.2} of the {cores} cores on average; load {}",
             o.seconds,
             o.seconds / wall,
             wall / (o.seconds / period_s) * 1e6,

@@ -34,10 +34,13 @@ const ANSWER_TIMEOUT: Duration = Duration::from_millis(200);
 const CONNECT_TIMEOUT: Duration = Duration::from_secs(20);
 /// Marks the last sample: each hop passes it on and exits.
 const STOP_SEQ: u64 = u64::MAX;
-/// How long a relay stays after passing the stop on.
-const STOP_LINGER: Duration = Duration::from_millis(300);
 /// How long the driver waits for the stop to come back before sending it again.
 const STOP_ECHO_WAIT: Duration = Duration::from_millis(500);
+/// How many times the driver sends the stop.
+const STOP_SENDS: u32 = 3;
+/// How long a relay stays after passing the stop on, passing on any stop
+/// sent again: longer than the driver's wait between two sends.
+const STOP_LINGER: Duration = Duration::from_millis(600);
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize)]
 #[serde(rename_all = "kebab-case")]
@@ -115,18 +118,18 @@ pub struct ChainRecord {
     pub connect_ms: f64,
 }
 
-/// One peer's CPU over the periods it counted, written as `<role>.cpu.json`.
+/// One peer's CPU over its counted span, written as `<role>.cpu.json`.
 #[derive(Debug, Serialize, Deserialize)]
 pub struct PeerCpu {
     pub cpu_ns: u64,
-    pub periods: u64,
+    pub wall_ns: u64,
 }
 
 /// What a chain run measured.
 #[derive(Debug)]
 pub struct ChainRun {
     pub record: ChainRecord,
-    /// Per role (driver, controller, supervisor): % of one core.
+    /// Per role name: % of one core; a peer that left no figure is missing.
     pub cpu_percent: BTreeMap<String, f64>,
 }
 
@@ -135,9 +138,11 @@ pub struct PeerResult {
     pub transport: Transport,
     pub round_trip: Option<Percentiles>,
     pub lost: u64,
-    /// Per role, % of one core over the counted periods (getrusage of
-    /// every thread of the peer, user + system).
+    /// Per role, % of one core over its counted span (getrusage of every
+    /// thread of the peer, user + system, over the span's wall time).
     pub cpu_percent: BTreeMap<String, f64>,
+    /// From the driver peer's start to the chain's first answer.
+    pub connect_ms: Option<f64>,
     /// p50 and p99 over iceoryx2's, in this run.
     pub p50_ratio: Option<f64>,
     pub p99_ratio: Option<f64>,
@@ -161,27 +166,27 @@ fn self_cpu_ns() -> u64 {
     ns(usage.ru_utime) + ns(usage.ru_stime)
 }
 
-/// CPU from a start mark to the end, over the periods counted between.
+/// A peer's CPU over a span of wall time, from a start mark to its write.
+/// Divided by wall time, not by samples: a lost sample or a transport's
+/// background threads then count as what they cost per second.
 #[derive(Default)]
 struct CpuWindow {
-    start_ns: Option<u64>,
-    periods: u64,
+    start: Option<(u64, Instant)>,
 }
 
 impl CpuWindow {
-    /// Starts the window (once).
+    /// Starts the span (once).
     fn start(&mut self) {
-        self.start_ns.get_or_insert_with(self_cpu_ns);
-    }
-    fn count_period(&mut self) {
-        if self.start_ns.is_some() {
-            self.periods += 1;
-        }
+        self.start
+            .get_or_insert_with(|| (self_cpu_ns(), Instant::now()));
     }
     fn write(&self, dir: &Path, role: Role) -> anyhow::Result<()> {
+        let Some((cpu_start_ns, wall_start)) = self.start else {
+            bail!("the {} peer never started counting", role.name());
+        };
         let cpu = PeerCpu {
-            cpu_ns: self.start_ns.map_or(0, |s| self_cpu_ns().saturating_sub(s)),
-            periods: self.periods,
+            cpu_ns: self_cpu_ns().saturating_sub(cpu_start_ns),
+            wall_ns: wall_start.elapsed().as_nanos() as u64,
         };
         let path = dir.join(format!("{}.cpu.json", role.name()));
         std::fs::write(&path, serde_json::to_vec(&cpu)?)
@@ -250,12 +255,11 @@ pub(crate) fn run_driver(
         if let Some(nap) = next.checked_duration_since(Instant::now()) {
             std::thread::sleep(nap);
         }
-        if next >= warm_end {
-            cpu.start();
-            cpu.count_period();
-        }
         let (sent_at, stamp_ns) = send_sample(hop, seq)?;
         let counted = sent_at >= warm_end;
+        if counted {
+            cpu.start();
+        }
         match await_answer(hop, seq, stamp_ns, sent_at + ANSWER_TIMEOUT)? {
             Some(round_trip_ns) if counted => record.round_trip_ns.push(round_trip_ns),
             None if counted => record.lost += 1,
@@ -263,30 +267,25 @@ pub(crate) fn run_driver(
         }
         seq += 1;
     }
-    let mut stop: SensorSample = zeroed();
-    stop.seq = STOP_SEQ;
-    cpu.write(&args.dir, Role::Driver)?;
+    let cpu_written = cpu.write(&args.dir, Role::Driver);
+    std::fs::write(args.dir.join("record.json"), serde_json::to_vec(&record)?)?;
     // Wait for the stop to come back round: each relay writes its CPU
     // figure before it passes the stop on, and a transport whose buffers
     // live in this process (Zenoh's shared memory) would lose a stop still
-    // in flight when it exits.
-    for _ in 0..3 {
+    // in flight when it exits. The chain is over: its errors end the wait.
+    let mut stop: SensorSample = zeroed();
+    stop.seq = STOP_SEQ;
+    for _ in 0..STOP_SENDS {
         if hop.send(&stop).is_err() {
             break;
         }
-        if await_answer(
-            hop,
-            STOP_SEQ,
-            monotonic_ns(),
-            Instant::now() + STOP_ECHO_WAIT,
-        )?
-        .is_some()
-        {
-            break;
+        let deadline = Instant::now() + STOP_ECHO_WAIT;
+        match await_answer(hop, STOP_SEQ, monotonic_ns(), deadline) {
+            Ok(None) => continue,
+            Ok(Some(_)) | Err(_) => break,
         }
     }
-    std::fs::write(args.dir.join("record.json"), serde_json::to_vec(&record)?)?;
-    Ok(())
+    cpu_written
 }
 
 /// Sends sample `seq`, stamped now; returns when it was sent and its stamp.
@@ -324,15 +323,16 @@ fn await_answer(
 }
 
 /// A middle or last hop: answer each input at once, pass the stop on. Its
-/// CPU counts from the input a warm-up after its first (the driver's
-/// counted window, within a period or two) to the stop.
+/// CPU counts from a warm-up after its first input (near the driver's
+/// counted span; the figure is per second of wall time, so the two need not
+/// start on the same sample) to the stop.
 pub(crate) fn relay<In, Out>(
     args: &PeerArgs,
     hop: &mut impl Hop<In, Out>,
     answer: impl Fn(&In) -> (Out, bool),
 ) -> anyhow::Result<()> {
-    let warmup_inputs = (args.warmup_s * 1e6 / args.period_us.max(1) as f64).ceil() as u64;
-    let mut inputs = 0u64;
+    let warmup = Duration::from_secs_f64(args.warmup_s);
+    let mut first_input: Option<Instant> = None;
     let mut cpu = CpuWindow::default();
     // Until the first input the peers may still be connecting: wait as long
     // as the driver would; after it, five quiet seconds end the chain.
@@ -343,22 +343,24 @@ pub(crate) fn relay<In, Out>(
                 quiet_limit = Duration::from_secs(5);
                 let (out, last) = answer(&input);
                 if last {
-                    cpu.write(&args.dir, args.role)?;
+                    // Measure, pass the stop on, then stay a moment passing
+                    // on any stop the driver sends again: a transport whose
+                    // buffers live in the sender (Zenoh's shared memory)
+                    // loses a stop still in flight when its sender exits.
+                    let written = cpu.write(&args.dir, args.role);
                     let _ = hop.send(&out);
-                    // Stay a moment: a transport whose buffers live in the
-                    // sender (Zenoh's shared memory) loses a stop still in
-                    // flight when its sender exits.
-                    let _ = hop.recv(STOP_LINGER);
-                    return Ok(());
+                    while let Ok(Some(again)) = hop.recv(STOP_LINGER) {
+                        let _ = hop.send(&answer(&again).0);
+                    }
+                    return written;
                 }
-                if inputs == warmup_inputs {
+                let first = *first_input.get_or_insert_with(Instant::now);
+                if first.elapsed() >= warmup {
                     cpu.start();
                 }
-                cpu.count_period();
-                inputs += 1;
                 hop.send(&out)?;
             }
-            // Five quiet seconds or the upstream gone: the chain is over.
+            // The quiet limit passed or the upstream is gone: the chain is over.
             Ok(None) | Err(_) => return Ok(()),
         }
     }
@@ -457,27 +459,26 @@ pub fn run_chain(
     }
     let text = std::fs::read(dir.join("record.json"))?;
     let record = serde_json::from_slice(&text)?;
+    // A peer that left no figure (it never saw the stop) is a missing CPU
+    // figure, not a failed run: its round trips were measured all the same.
     let mut cpu_percent = BTreeMap::new();
     for role in Role::ALL {
         let path = dir.join(format!("{}.cpu.json", role.name()));
-        let text = std::fs::read(&path).with_context(|| {
-            format!(
-                "the {} {} peer left no CPU figure ({})",
+        let cpu = std::fs::read(&path)
+            .ok()
+            .and_then(|text| serde_json::from_slice::<PeerCpu>(&text).ok());
+        match cpu {
+            Some(cpu) if cpu.wall_ns > 0 => {
+                let percent = cpu.cpu_ns as f64 / cpu.wall_ns as f64 * 100.0;
+                cpu_percent.insert(role.name().to_string(), percent);
+            }
+            _ => eprintln!(
+                "horton-bench: the {} {} peer left no CPU figure ({})",
                 transport.name(),
                 role.name(),
                 path.display()
-            )
-        })?;
-        let cpu: PeerCpu = serde_json::from_slice(&text)?;
-        if cpu.periods == 0 {
-            bail!(
-                "the {} {} peer counted no period",
-                transport.name(),
-                role.name()
-            );
+            ),
         }
-        let percent = cpu.cpu_ns as f64 / (cpu.periods as f64 * period_us as f64 * 1e3) * 100.0;
-        cpu_percent.insert(role.name().to_string(), percent);
     }
     Ok(ChainRun {
         record,

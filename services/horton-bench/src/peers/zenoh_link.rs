@@ -54,8 +54,6 @@ impl<In: Copy, Out: Copy> Hop<In, Out> for ZenohHop<'_, In, Out> {
     }
 }
 
-const ROLES: [&str; 3] = ["driver", "controller", "supervisor"];
-
 fn endpoint(tag: u32, i: usize) -> String {
     // Three ports per chain, away from Zenoh's default 7447.
     let base = 20_000 + (tag % 14_000) * 3;
@@ -110,7 +108,7 @@ pub fn run(args: &PeerArgs, shm: bool) -> anyhow::Result<()> {
         "listen/endpoints",
         format!("[\"{}\"]", endpoint(args.tag, me)),
     )?;
-    let others: Vec<String> = (0..ROLES.len())
+    let others: Vec<String> = (0..super::Role::ALL.len())
         .filter(|&i| i != me)
         .map(|i| format!("\"{}\"", endpoint(args.tag, i)))
         .collect();
