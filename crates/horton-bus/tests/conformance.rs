@@ -233,7 +233,14 @@ fn a_quiet_send_is_received_without_waking_and_a_wait_names_what_woke_it() {
     // A notified sample of another topic wakes the wait, which says the
     // watched attachment was not the one; then the watched one is named.
     stats_pub.send(DriverStats::default()).unwrap();
+    let start = Instant::now();
     let arm_woke = woke(&waiter, Duration::from_secs(2), &arm_attached);
+    // Woken by the notification, not by the 2-s timeout.
+    assert!(
+        start.elapsed() < Duration::from_secs(1),
+        "the driver stats' notification did not wake the wait ({:?})",
+        start.elapsed()
+    );
     assert!(!arm_woke, "only the driver stats were notified");
     assert_eq!(stats_sub.drain(|_| ()).unwrap(), 1);
     arm_pub.send(ArmState::default()).unwrap();

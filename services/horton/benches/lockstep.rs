@@ -169,6 +169,9 @@ fn main() -> ExitCode {
             .env_remove("CARGO_PKG_NAME")
             .stdin(Stdio::null())
             .output();
+        // Taken as the launcher returns, before this bench reads its logs.
+        let launcher_wall_s = launched.elapsed().as_secs_f64();
+        let cpu_after = children_cpu_s();
         let out = match out {
             Ok(o) => o,
             Err(e) => {
@@ -186,8 +189,6 @@ fn main() -> ExitCode {
             return ExitCode::FAILURE;
         };
         let (waited, late) = sim_waits(&log_dir).unwrap_or((f64::NAN, 0));
-        let launcher_wall_s = launched.elapsed().as_secs_f64();
-        let cpu_after = children_cpu_s();
         let (user_s, sys_s) = (cpu_after.0 - cpu_before.0, cpu_after.1 - cpu_before.1);
         // The CPU of every process of the run, the launcher and the
         // simulator included, over the launcher's whole run (start-up and

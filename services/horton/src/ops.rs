@@ -109,7 +109,8 @@ pub fn kill(ns: &str, service: &str, signal: &str) -> Result<(), String> {
 }
 
 /// The pid in the state file may be stale (the service exited or restarted
-/// since the last write, up to a 20-ms tick ago) and the kernel may have given it
+/// since the last write: a change is written in its 20-ms tick, a failed
+/// write is tried again a second later) and the kernel may have given it
 /// to another process: only signal it while it is the launcher's child that
 /// started when the state file says.
 fn check_same_process(

@@ -34,6 +34,11 @@ const ANSWER_TIMEOUT: Duration = Duration::from_millis(200);
 const CONNECT_TIMEOUT: Duration = Duration::from_secs(20);
 /// Marks the last sample: each hop passes it on and exits.
 const STOP_SEQ: u64 = u64::MAX;
+/// Set in the seq of every sample of the driver's counted span, so that
+/// each relay measures its CPU over the same span: a relay's first input
+/// may be a connect probe seconds before the chain answers (Zenoh's
+/// discovery), at a twentieth of the rate.
+const COUNTED_SEQ_BIT: u64 = 1 << 62;
 /// How long the driver waits for the stop to come back before sending it again.
 const STOP_ECHO_WAIT: Duration = Duration::from_millis(500);
 /// How many times the driver sends the stop.
@@ -255,12 +260,15 @@ pub(crate) fn run_driver(
         if let Some(nap) = next.checked_duration_since(Instant::now()) {
             std::thread::sleep(nap);
         }
-        let (sent_at, stamp_ns) = send_sample(hop, seq)?;
-        let counted = sent_at >= warm_end;
-        if counted {
+        let counted = Instant::now() >= warm_end;
+        let wire_seq = if counted {
             cpu.start();
-        }
-        match await_answer(hop, seq, stamp_ns, sent_at + ANSWER_TIMEOUT)? {
+            seq | COUNTED_SEQ_BIT
+        } else {
+            seq
+        };
+        let (sent_at, stamp_ns) = send_sample(hop, wire_seq)?;
+        match await_answer(hop, wire_seq, stamp_ns, sent_at + ANSWER_TIMEOUT)? {
             Some(round_trip_ns) if counted => record.round_trip_ns.push(round_trip_ns),
             None if counted => record.lost += 1,
             _ => {}
@@ -322,17 +330,34 @@ fn await_answer(
     }
 }
 
+/// What a relay's input is, from the sensor seq it carries.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Input {
+    /// A connect probe or a warm-up sample.
+    Uncounted,
+    /// A sample of the driver's counted span.
+    Counted,
+    /// The stop.
+    Stop,
+}
+
+impl Input {
+    fn of(sensor_seq: u64) -> Input {
+        match sensor_seq {
+            STOP_SEQ => Input::Stop,
+            seq if seq & COUNTED_SEQ_BIT != 0 => Input::Counted,
+            _ => Input::Uncounted,
+        }
+    }
+}
+
 /// A middle or last hop: answer each input at once, pass the stop on. Its
-/// CPU counts from a warm-up after its first input (near the driver's
-/// counted span; the figure is per second of wall time, so the two need not
-/// start on the same sample) to the stop.
+/// CPU counts from the driver's first counted sample to the stop.
 pub(crate) fn relay<In, Out>(
     args: &PeerArgs,
     hop: &mut impl Hop<In, Out>,
-    answer: impl Fn(&In) -> (Out, bool),
+    answer: impl Fn(&In) -> (Out, Input),
 ) -> anyhow::Result<()> {
-    let warmup = Duration::from_secs_f64(args.warmup_s);
-    let mut first_input: Option<Instant> = None;
     let mut cpu = CpuWindow::default();
     // Until the first input the peers may still be connecting: wait as long
     // as the driver would; after it, five quiet seconds end the chain.
@@ -341,8 +366,8 @@ pub(crate) fn relay<In, Out>(
         match hop.recv(quiet_limit) {
             Ok(Some(input)) => {
                 quiet_limit = Duration::from_secs(5);
-                let (out, last) = answer(&input);
-                if last {
+                let (out, input) = answer(&input);
+                if input == Input::Stop {
                     // Measure, pass the stop on, then stay a moment passing
                     // on any stop the driver sends again: a transport whose
                     // buffers live in the sender (Zenoh's shared memory)
@@ -354,8 +379,7 @@ pub(crate) fn relay<In, Out>(
                     }
                     return written;
                 }
-                let first = *first_input.get_or_insert_with(Instant::now);
-                if first.elapsed() >= warmup {
+                if input == Input::Counted {
                     cpu.start();
                 }
                 hop.send(&out)?;
@@ -366,21 +390,21 @@ pub(crate) fn relay<In, Out>(
     }
 }
 
-pub(crate) fn controller_answer(s: &SensorSample) -> (PoseCommand, bool) {
+pub(crate) fn controller_answer(s: &SensorSample) -> (PoseCommand, Input) {
     let mut p: PoseCommand = zeroed();
     p.stamp_ns = monotonic_ns();
     p.seq = s.seq;
     p.sensor_seq = s.seq;
-    (p, s.seq == STOP_SEQ)
+    (p, Input::of(s.seq))
 }
 
-pub(crate) fn supervisor_answer(p: &PoseCommand) -> (SafeCommand, bool) {
+pub(crate) fn supervisor_answer(p: &PoseCommand) -> (SafeCommand, Input) {
     let mut c: SafeCommand = zeroed();
     c.stamp_ns = monotonic_ns();
     c.seq = p.seq;
     c.sensor_seq = p.sensor_seq;
     c.duty = p.duty;
-    (c, p.sensor_seq == STOP_SEQ)
+    (c, Input::of(p.sensor_seq))
 }
 
 /// One peer process (`horton-bench peer ...`).
@@ -484,4 +508,23 @@ pub fn run_chain(
         record,
         cpu_percent,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn relays_tell_counted_samples_from_probes_and_the_stop() {
+        assert_eq!(Input::of(7), Input::Uncounted);
+        assert_eq!(Input::of(7 | COUNTED_SEQ_BIT), Input::Counted);
+        assert_eq!(Input::of(STOP_SEQ), Input::Stop);
+        let mut sensor: SensorSample = zeroed();
+        sensor.seq = 9 | COUNTED_SEQ_BIT;
+        let (pose, input) = controller_answer(&sensor);
+        assert_eq!(input, Input::Counted);
+        // The mark reaches the last hop with the sensor seq it answers.
+        assert_eq!(supervisor_answer(&pose).1, Input::Counted);
+        assert_eq!(supervisor_answer(&pose).0.sensor_seq, sensor.seq);
+    }
 }
