@@ -124,28 +124,6 @@ fn bound_and_limited(log_dir: &Path) -> Vec<(f64, f64)> {
         .collect()
 }
 
-/// `text` (a config with the calibrated models `calibrated`) with its [sim]
-/// mismatch restated so that the simulator's true wires are `truth`'s.
-fn same_true_plant(
-    text: &str,
-    calibrated: &horton_config::Config,
-    truth: &horton_plant::PlantParams,
-) -> String {
-    let (mut a2, mut tau, mut ambient) = (Vec::new(), Vec::new(), Vec::new());
-    for (w, model) in calibrated.thermal_models().iter().enumerate() {
-        let nominal = horton_plant::WireThermal::from(*model);
-        let t = truth.wires[w].true_thermal().rediscretize(nominal.dt_s);
-        let rate = |m: &horton_plant::WireThermal| m.a2 / ((1.0 - m.a1) * m.tau_s());
-        a2.push(rate(&t) / rate(&nominal) - 1.0);
-        tau.push(t.tau_s() / nominal.tau_s() - 1.0);
-        ambient.push(t.ambient_c() - nominal.ambient_c());
-    }
-    let list = |v: &[f64]| format!("{v:?}");
-    let text = set_line(text, "a2_mismatch", &list(&a2));
-    let text = set_line(&text, "tau_mismatch", &list(&tau));
-    set_line(&text, "ambient_offset_c", &list(&ambient))
-}
-
 #[test]
 fn calibrate_recovers_the_true_wires_and_makes_the_bound_less_conservative() {
     let _untimed = untimed();
@@ -208,8 +186,13 @@ fn calibrate_recovers_the_true_wires_and_makes_the_bound_less_conservative() {
         new_u.a2_rel < old_u.a2_rel && new_u.tau_rel < old_u.tau_rel,
         "{old_u:?} -> {new_u:?}"
     );
-    // Everything but the models and the box is the input's, comments too.
-    assert_eq!(calibrated.sim, config.sim);
+    // Everything but the models, the box and the simulated robot's mismatch
+    // is the input's, comments too.
+    let mut sim_but_mismatch = calibrated.sim.clone();
+    sim_but_mismatch.a2_mismatch = config.sim.a2_mismatch.clone();
+    sim_but_mismatch.tau_mismatch = config.sim.tau_mismatch.clone();
+    sim_but_mismatch.ambient_offset_c = config.sim.ambient_offset_c.clone();
+    assert_eq!(sim_but_mismatch, config.sim);
     let input_text = std::fs::read_to_string(&config_path).unwrap();
     let output_text = std::fs::read_to_string(&out_path).unwrap();
     for line in input_text
@@ -219,9 +202,40 @@ fn calibrate_recovers_the_true_wires_and_makes_the_bound_less_conservative() {
         assert!(output_text.contains(line), "comment lost: {line}");
     }
 
-    // The written config passes verify.
+    // The simulated robot is the same one: its [sim] mismatch is restated
+    // against the new models (else the written config would simulate a
+    // robot off them by what calibration removed).
+    let again = horton_sim::plant_params(&calibrated);
+    for (w, name) in SMA_NAMES.iter().enumerate() {
+        let (a, b) = (
+            truth_params.wires[w]
+                .true_thermal()
+                .rediscretize(calibrated.sma[w].dt_s),
+            again.wires[w].true_thermal(),
+        );
+        // The mismatch is written to 6 decimals, the ambient to 4.
+        assert!(
+            (a.a1 - b.a1).abs() < 1e-8
+                && (a.a2 / b.a2 - 1.0).abs() < 1e-5
+                && (a.a3 / b.a3 - 1.0).abs() < 1e-5,
+            "{name}: the calibrated config simulates another robot: {a:?} vs {b:?}"
+        );
+    }
+    assert!(
+        text.contains("[sim]: the simulated robot restated"),
+        "calibrate says it restated [sim]: {text}"
+    );
+
+    // The written config passes verify, and its simulated robot is inside
+    // the new box: the guarantee covers it.
     let verify = launcher::horton_output(&["verify", "--config", out_path.to_str().unwrap()]);
     assert!(verify.status.success(), "verify: {}", describe(&verify));
+    let verify_text = String::from_utf8_lossy(&verify.stdout);
+    assert!(
+        verify_text.contains("the simulated robot against the declared box")
+            && !verify_text.contains("OUTSIDE"),
+        "the calibrated config's simulated robot is outside its box: {verify_text}"
+    );
 
     // The calibration run itself: safe, every wire excited, and below its
     // ceiling (70 C) but for a wire running ahead of its lagged thermocouple.
@@ -234,31 +248,10 @@ fn calibrate_recovers_the_true_wires_and_makes_the_bound_less_conservative() {
         assert!(max[w] > 50.0, "{name}: premise: excited ({:.2} C)", max[w]);
     }
 
-    // The default scenario on the same robot, uncalibrated then calibrated.
-    // The simulator's true wire is its config's model off by the [sim]
-    // mismatch, so the calibrated run's copy states the same true wires
-    // against the new models.
-    let same_robot = dir.join("calibrated_same_robot.toml");
-    std::fs::write(
-        &same_robot,
-        same_true_plant(&output_text, &calibrated, &truth_params),
-    )
-    .unwrap();
-    let again = horton_sim::plant_params(&horton_config::load(&same_robot).unwrap());
-    for (w, name) in SMA_NAMES.iter().enumerate() {
-        let (a, b) = (
-            truth_params.wires[w].true_thermal(),
-            again.wires[w].true_thermal(),
-        );
-        assert!(
-            (a.a1 - b.a1).abs() < 1e-12
-                && (a.a2 / b.a2 - 1.0).abs() < 1e-9
-                && (a.a3 / b.a3 - 1.0).abs() < 1e-9,
-            "{name}: the calibrated run's robot is not the same: {a:?} vs {b:?}"
-        );
-    }
+    // The default scenario on the same robot, uncalibrated then calibrated
+    // (the written config as it is).
     let mut figures = Vec::new();
-    for (what, config) in [("uncalibrated", &config_path), ("calibrated", &same_robot)] {
+    for (what, config) in [("uncalibrated", &config_path), ("calibrated", &out_path)] {
         let run = dir.join(what);
         std::fs::create_dir_all(&run).unwrap();
         let t0 = Instant::now();

@@ -13,12 +13,19 @@ fn number(x: f64, decimals: usize) -> Value {
     Value::from(rounded)
 }
 
-/// Sets `table[key] = v`, keeping the old value's comments and spacing.
+/// Sets `table[key] = v`, keeping the old value's comments and spacing and
+/// the key's own (the comment lines above a key belong to it: an insert
+/// would drop them).
 fn set_keeping_decor(table: &mut Table, key: &str, mut v: Value) {
-    if let Some(old) = table.get(key).and_then(Item::as_value) {
-        *v.decor_mut() = old.decor().clone();
+    match table.get_mut(key) {
+        Some(Item::Value(old)) => {
+            *v.decor_mut() = old.decor().clone();
+            *old = v;
+        }
+        _ => {
+            table.insert(key, Item::Value(v));
+        }
     }
-    table.insert(key, Item::Value(v));
 }
 
 /// `text` with wire `w`'s `[[sma]]` a1, a2, a3 and dt_s replaced for each
@@ -71,6 +78,34 @@ pub fn updated_config(
     Ok(doc.to_string())
 }
 
+/// The simulated robot's true wires against the written models: per wire
+/// in wire order, `[sim]`'s a2_mismatch, tau_mismatch and ambient_offset_c.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SimMismatch {
+    pub a2: [f64; horton_msgs::SMA_COUNT],
+    pub tau: [f64; horton_msgs::SMA_COUNT],
+    pub ambient_c: [f64; horton_msgs::SMA_COUNT],
+}
+
+/// `text` with `[sim]`'s per-wire mismatch set to `mismatch`, as lists of
+/// ten. The simulator's true wire is its config's model off by that
+/// mismatch, so a config whose models were recalibrated on the simulator
+/// needs the mismatch restated to describe the same robot.
+pub fn restated_sim(text: &str, mismatch: &SimMismatch) -> Result<String, String> {
+    let mut doc: DocumentMut = text.parse().map_err(|e| format!("not TOML: {e}"))?;
+    let sim = doc
+        .get_mut("sim")
+        .and_then(Item::as_table_mut)
+        .ok_or("no [sim] table")?;
+    let list = |values: &[f64], decimals: usize| {
+        Value::Array(values.iter().map(|&x| number(x, decimals)).collect())
+    };
+    set_keeping_decor(sim, "a2_mismatch", list(&mismatch.a2, 6));
+    set_keeping_decor(sim, "tau_mismatch", list(&mismatch.tau, 6));
+    set_keeping_decor(sim, "ambient_offset_c", list(&mismatch.ambient_c, 4));
+    Ok(doc.to_string())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -111,6 +146,36 @@ mod tests {
             assert!(out.contains(line), "lost: {line}");
         }
         assert!(out.contains("a2_rel = 0.021"), "{out}");
+    }
+
+    #[test]
+    fn the_sim_mismatch_is_restated_and_nothing_else_changes() {
+        let text = default_config();
+        let mismatch = SimMismatch {
+            a2: std::array::from_fn(|w| 0.001 * w as f64),
+            tau: std::array::from_fn(|w| -0.002 * w as f64),
+            ambient_c: std::array::from_fn(|w| 0.1 * w as f64 - 0.3),
+        };
+        let out = restated_sim(&text, &mismatch).unwrap();
+        let before = horton_config::parse(&text, "in.toml".as_ref()).unwrap();
+        let after = horton_config::parse(&out, "out.toml".as_ref()).unwrap();
+        for w in 0..10 {
+            assert!((after.sim.a2_mismatch.get(w) - mismatch.a2[w]).abs() < 1e-12);
+            assert!((after.sim.tau_mismatch.get(w) - mismatch.tau[w]).abs() < 1e-12);
+            assert!((after.sim.ambient_offset_c.get(w) - mismatch.ambient_c[w]).abs() < 1e-12);
+        }
+        let mut unchanged = after.sim.clone();
+        unchanged.a2_mismatch = before.sim.a2_mismatch.clone();
+        unchanged.tau_mismatch = before.sim.tau_mismatch.clone();
+        unchanged.ambient_offset_c = before.sim.ambient_offset_c.clone();
+        assert_eq!(unchanged, before.sim);
+        assert_eq!(after.sma, before.sma);
+        assert_eq!(after.supervisor, before.supervisor);
+        for line in text.lines().filter(|l| l.trim_start().starts_with('#')) {
+            assert!(out.contains(line), "lost: {line}");
+        }
+        let err = restated_sim("[robot]\nport = \"sim\"\n", &mismatch).unwrap_err();
+        assert!(err.contains("[sim]"), "{err}");
     }
 
     #[test]

@@ -73,6 +73,26 @@ impl WireParams {
             dt_s: n.dt_s,
         }
     }
+
+    /// The same true wire stated against another nominal model (a
+    /// calibrated one): its `true_thermal()` is this wire's, at `nominal`'s
+    /// step. `None` where either model has no time constant (a1 outside
+    /// (0, 1)), which the mismatch cannot carry over.
+    pub fn restated_against(&self, nominal: WireThermal) -> Option<WireParams> {
+        let truth = self.true_thermal().rediscretize(nominal.dt_s);
+        let has_tau = |m: &WireThermal| m.a1 > 0.0 && m.a1 < 1.0;
+        if !has_tau(&truth) || !has_tau(&nominal) {
+            return None;
+        }
+        let rate_c_per_s = |m: &WireThermal| m.a2 / ((1.0 - m.a1) * m.tau_s());
+        Some(WireParams {
+            thermal: nominal,
+            a2_mismatch: rate_c_per_s(&truth) / rate_c_per_s(&nominal) - 1.0,
+            tau_mismatch: truth.tau_s() / nominal.tau_s() - 1.0,
+            ambient_offset_c: truth.ambient_c() - nominal.ambient_c(),
+            ..*self
+        })
+    }
 }
 
 /// One limb's mechanics.
@@ -255,6 +275,35 @@ impl PlantParams {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_wire_restated_against_another_model_is_the_same_true_wire() {
+        let wire = WireParams {
+            a2_mismatch: 0.1,
+            tau_mismatch: -0.2,
+            ambient_offset_c: 2.5,
+            ..PlantParams::horton_default().wires[4]
+        };
+        // A calibrated model at another step, near but not at the truth.
+        let truth = wire.true_thermal().rediscretize(0.01);
+        let calibrated = WireThermal::from_parts(truth.a1, truth.a2 * 0.97, truth.a3 + 0.01, 0.01);
+        let restated = wire.restated_against(calibrated).unwrap();
+        assert_eq!(restated.thermal, calibrated);
+        let (want, got) = (
+            wire.true_thermal().rediscretize(0.01),
+            restated.true_thermal(),
+        );
+        assert!((want.a1 - got.a1).abs() < 1e-12, "{want:?} vs {got:?}");
+        assert!((want.a2 / got.a2 - 1.0).abs() < 1e-9, "{want:?} vs {got:?}");
+        assert!((want.a3 / got.a3 - 1.0).abs() < 1e-9, "{want:?} vs {got:?}");
+        // The heating rate was 3 % low in the calibrated model: 3/97 more.
+        assert!((restated.a2_mismatch - (1.0 / 0.97 - 1.0)).abs() < 1e-9);
+        assert!(restated.tau_mismatch.abs() < 1e-9);
+        assert_eq!(restated.sensor_lag_s, wire.sensor_lag_s);
+        // A model without a time constant cannot carry the mismatch.
+        let memoryless = WireThermal::from_parts(0.0, 1.0, 25.0, 0.01);
+        assert_eq!(wire.restated_against(memoryless), None);
+    }
 
     #[test]
     fn default_is_valid_and_has_the_briefs_thermal_numbers() {

@@ -229,6 +229,23 @@ pub fn run(args: CalibrateArgs) -> u8 {
             return BAD_CONFIG;
         }
     };
+    // On a simulated robot the [sim] mismatch is stated against the old
+    // models: unchanged, the written config would simulate another robot,
+    // off the new models by about what calibration just removed.
+    let new_text = if simulated_robot(&config.robot.port) {
+        match same_simulated_robot(&config, &models).and_then(|m| {
+            println!("{}", table::sim_restated(&m));
+            horton_calib::restated_sim(&new_text, &m)
+        }) {
+            Ok(t) => t,
+            Err(e) => {
+                eprintln!("horton calibrate: {}: {e}", config_path.display());
+                return BAD_CONFIG;
+            }
+        }
+    } else {
+        new_text
+    };
     match check_and_write(&new_text, &args.out) {
         Ok(()) => {
             println!("horton calibrate: wrote {}", args.out.display());
@@ -239,6 +256,36 @@ pub fn run(args: CalibrateArgs) -> u8 {
             code
         }
     }
+}
+
+/// Whether `robot.port` names a simulated robot whose wires `[sim]` states:
+/// horton-sim or the firmware under simavr (horton-hil's plant).
+fn simulated_robot(port: &str) -> bool {
+    matches!(port, "sim" | "simavr")
+}
+
+/// The `[sim]` mismatch that keeps `config`'s simulated robot the same
+/// against the calibrated `models` (the other wires keep theirs).
+fn same_simulated_robot(
+    config: &horton_config::Config,
+    models: &[(usize, horton_safety::ThermalModel)],
+) -> Result<horton_calib::SimMismatch, String> {
+    let robot = horton_sim::plant_params(config);
+    let wire = |w: usize| robot.wires[w];
+    let mut m = horton_calib::SimMismatch {
+        a2: std::array::from_fn(|w| wire(w).a2_mismatch),
+        tau: std::array::from_fn(|w| wire(w).tau_mismatch),
+        ambient_c: std::array::from_fn(|w| wire(w).ambient_offset_c),
+    };
+    for &(w, model) in models {
+        let restated = wire(w)
+            .restated_against(model.into())
+            .ok_or_else(|| format!("wire {}: cannot restate its [sim] mismatch against a model without a time constant", SMA_NAMES[w]))?;
+        m.a2[w] = restated.a2_mismatch;
+        m.tau[w] = restated.tau_mismatch;
+        m.ambient_c[w] = restated.ambient_offset_c;
+    }
+    Ok(m)
 }
 
 /// Writes the new config only if it passes every check of `horton verify`.

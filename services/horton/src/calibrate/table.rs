@@ -40,3 +40,16 @@ pub fn wire(w: usize, old: &ThermalModel, fit: &WireFit, need: &BoxNeed) -> Stri
     ));
     out
 }
+
+/// The line for `[sim]` restated: the simulated robot's wires against the
+/// new models (a good fit leaves little).
+pub fn sim_restated(m: &horton_calib::SimMismatch) -> String {
+    let largest = |v: &[f64]| v.iter().fold(0.0f64, |a, x| a.max(x.abs()));
+    format!(
+        "[sim]: the simulated robot restated against the new models, the same robot \
+         (largest |a2_mismatch| {:.4}, |tau_mismatch| {:.4}, |ambient_offset_c| {:.3} C)",
+        largest(&m.a2),
+        largest(&m.tau),
+        largest(&m.ambient_c)
+    )
+}

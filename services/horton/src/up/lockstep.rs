@@ -58,16 +58,59 @@ pub fn create(
 
 /// What the launcher's tick learns from the clock.
 pub struct Seen {
-    /// A status line is due: the simulated seconds to print.
-    pub status_due: Option<f64>,
+    /// A status line is due.
+    pub status_due: Option<StatusDue>,
     /// The simulated time reached the end of `--duration`.
     pub ended: bool,
+}
+
+/// A status line on the simulated clock.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StatusDue {
+    /// Simulated seconds since the run started, to print.
+    pub elapsed_s: f64,
+    /// Simulated time since the previous line: the launcher's 20-ms tick
+    /// may see more or less than a second go by, and the line's rate is
+    /// over what did.
+    pub window: Duration,
+}
+
+/// When the status lines are due on the simulated clock: one per simulated
+/// second at most, none for the seconds a tick skipped.
+#[derive(Debug)]
+struct LineSchedule {
+    next_line_ns: u64,
+    last_line_ns: u64,
+}
+
+impl Default for LineSchedule {
+    fn default() -> Self {
+        LineSchedule {
+            next_line_ns: EPOCH_NS + 1_000_000_000,
+            last_line_ns: EPOCH_NS,
+        }
+    }
+}
+
+impl LineSchedule {
+    fn due(&mut self, now_ns: u64) -> Option<StatusDue> {
+        if now_ns < self.next_line_ns {
+            return None;
+        }
+        let due = StatusDue {
+            elapsed_s: (now_ns - EPOCH_NS) as f64 * 1e-9,
+            window: Duration::from_nanos(now_ns - self.last_line_ns),
+        };
+        self.last_line_ns = now_ns;
+        self.next_line_ns = now_ns - (now_ns - EPOCH_NS) % 1_000_000_000 + 1_000_000_000;
+        Some(due)
+    }
 }
 
 /// Follows the simulated time from the launcher's tick.
 #[derive(Default)]
 pub struct Watch {
-    next_line_ns: Option<u64>,
+    lines: LineSchedule,
     started_after: Option<Duration>,
     ended_after: Option<Duration>,
     wall_start: Option<std::time::Instant>,
@@ -89,12 +132,7 @@ impl Watch {
             .get_or_insert_with(|| wall_start.elapsed());
         let now = clock.now_ns();
         self.simulated_ns = now - EPOCH_NS;
-        let next = *self.next_line_ns.get_or_insert(EPOCH_NS + 1_000_000_000);
-        if now >= next {
-            seen.status_due = Some(self.simulated_ns as f64 * 1e-9);
-            // One line per simulated second at most, none for skipped ones.
-            self.next_line_ns = Some(now - (now - EPOCH_NS) % 1_000_000_000 + 1_000_000_000);
-        }
+        seen.status_due = self.lines.due(now);
         if now >= clock.until_ns() {
             seen.ended = true;
             self.ended_after.get_or_insert_with(|| wall_start.elapsed());
@@ -121,5 +159,37 @@ impl Watch {
             _ => "horton: lockstep: the run never started (the simulator did not start the clock)"
                 .to_string(),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const S: u64 = 1_000_000_000;
+
+    #[test]
+    fn a_line_is_due_each_simulated_second_over_the_time_that_went_by() {
+        let mut lines = LineSchedule::default();
+        assert_eq!(lines.due(EPOCH_NS + S - 1), None);
+        let first = lines.due(EPOCH_NS + S + S / 5).expect("due after 1.2 s");
+        assert_eq!(first.window, Duration::from_millis(1200));
+        assert!((first.elapsed_s - 1.2).abs() < 1e-9, "{first:?}");
+        // The next is due at 2 s, over the 0.8 s since the first.
+        assert_eq!(lines.due(EPOCH_NS + 2 * S - 1), None);
+        let second = lines.due(EPOCH_NS + 2 * S).expect("due at 2 s");
+        assert_eq!(second.window, Duration::from_millis(800));
+    }
+
+    #[test]
+    fn skipped_seconds_make_one_line_over_all_of_them() {
+        let mut lines = LineSchedule::default();
+        let due = lines.due(EPOCH_NS + 3 * S + S / 2).expect("due at 3.5 s");
+        assert_eq!(due.window, Duration::from_millis(3500));
+        assert_eq!(lines.due(EPOCH_NS + 4 * S - 1), None);
+        assert_eq!(
+            lines.due(EPOCH_NS + 4 * S).map(|d| d.window),
+            Some(Duration::from_millis(500))
+        );
     }
 }

@@ -107,6 +107,26 @@ pub fn load_verified(path: &Path) -> Result<Config, u8> {
     Ok(config)
 }
 
+/// The guarantee covers horton-sim only where its robot is inside the
+/// declared box (`horton verify` shows the table): a run on a simulator set
+/// outside it, on purpose or by a stale `[sim]`, says so before it starts.
+fn sim_outside_box_warning(config: &Config, port_given: bool) -> Option<String> {
+    if config.robot.port != "sim" || port_given {
+        return None;
+    }
+    let outside: Vec<String> = crate::verify::sim_against_box(config)
+        .into_iter()
+        .filter(|l| l.ends_with("OUTSIDE"))
+        .collect();
+    (!outside.is_empty()).then(|| {
+        format!(
+            "horton: warning: the simulated robot is off its model by more than \
+             [supervisor.uncertainty] declares, so T_max is not guaranteed on it: {}",
+            outside.join("; ")
+        )
+    })
+}
+
 /// The simulated robot `horton up` starts (as the service "sim") for
 /// `robot.port`: "sim" is horton-sim, "simavr" the real firmware under
 /// simavr (horton-hil); a device path starts none.
@@ -221,6 +241,9 @@ pub fn run(args: UpArgs) -> u8 {
         Ok(c) => c,
         Err(code) => return code,
     };
+    if let Some(warning) = sim_outside_box_warning(&config, args.port.is_some()) {
+        eprintln!("{warning}");
+    }
     if args.lockstep
         && let Err(why) = lockstep::check(&config, &config_path, args.port.as_deref())
     {
@@ -388,7 +411,10 @@ pub fn run(args: UpArgs) -> u8 {
         .filter(|_| lockstep.is_none())
         .map(|d| start + Duration::from_secs_f64(d));
     let mut lockstep_watch = lockstep.as_ref().map(|_| lockstep::Watch::default());
-    let mut status = Status::default();
+    let mut status = Status {
+        on_virtual_clock: lockstep.is_some(),
+        ..Status::default()
+    };
     let mut next_line = start + Duration::from_secs(1);
     let mut state_writer = StateWriter::default();
     let mut arm_notified: Option<(u32, u32)> = None;
@@ -473,15 +499,11 @@ pub fn run(args: UpArgs) -> u8 {
         state_writer.write_if_due(&stack, &namespace, &log_dir, clock(), now);
         if let Some(watch) = lockstep_watch.as_mut() {
             let sim = watch.observe();
-            if let Some(elapsed_s) = sim.status_due {
+            if let Some(due) = sim.status_due {
                 status_inputs.drain_into(&mut status);
                 println!(
                     "{} | {}",
-                    status.line(
-                        elapsed_s,
-                        Duration::from_secs(1),
-                        &stack.running().join(",")
-                    ),
+                    status.line(due.elapsed_s, due.window, &stack.running().join(",")),
                     arm_word(&arm)
                 );
             }
@@ -647,12 +669,19 @@ fn print_summary(status: &Status, stack: &Stack, elapsed: Duration) {
         status.total_sensor_samples, status.total_safe_cmds
     );
     if let Some(d) = &status.driver {
+        let latency = if status.on_virtual_clock {
+            "latency not measured on the virtual clock".to_string()
+        } else {
+            format!(
+                "worst 1 s window p99 {:.2} ms, max {:.2} ms",
+                status.worst_p99_ns as f64 / 1e6,
+                status.worst_max_ns as f64 / 1e6
+            )
+        };
         println!(
-            "  driver: {} cycles, {} missed their period, worst 1 s window p99 {:.2} ms, max {:.2} ms; frames ok {}, bad CRC {}, malformed {}, dropped bytes {}, keep-alive zeros {}",
+            "  driver: {} cycles, {} missed their period, {latency}; frames ok {}, bad CRC {}, malformed {}, dropped bytes {}, keep-alive zeros {}",
             d.cycles_total,
             d.missed_total,
-            status.worst_p99_ns as f64 / 1e6,
-            status.worst_max_ns as f64 / 1e6,
             d.frames_ok_total,
             d.bad_crc_total,
             d.malformed_total,
@@ -698,5 +727,21 @@ mod tests {
         assert_eq!(civil_utc(0), (1970, 1, 1, 0, 0, 0));
         // 2026-12-12T06:56:16Z
         assert_eq!(civil_utc(1_797_058_576), (2026, 12, 12, 6, 56, 16));
+    }
+
+    #[test]
+    fn a_simulator_outside_its_box_is_warned_of_by_what_is_outside() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/horton.toml");
+        let mut config = horton_config::load(&path).expect("the default config loads");
+        assert_eq!(sim_outside_box_warning(&config, false), None);
+        config.sim.a2_mismatch = horton_config::PerWire::All(0.2);
+        let warning = sim_outside_box_warning(&config, false).expect("a warning");
+        assert!(
+            warning.contains("sim.a2_mismatch 0.2000 vs supervisor.uncertainty.a2_rel"),
+            "{warning}"
+        );
+        assert!(!warning.contains("tau_mismatch"), "{warning}");
+        // --port: the robot is not the simulator.
+        assert_eq!(sim_outside_box_warning(&config, true), None);
     }
 }

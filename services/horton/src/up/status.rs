@@ -46,6 +46,9 @@ pub struct Status {
     pub limited_ever: u32,
     pub worst_p99_ns: u64,
     pub worst_max_ns: u64,
+    /// Lockstep: the clock stands still while the stack computes, so the
+    /// driver's latencies read zero and are not shown as if measured.
+    pub on_virtual_clock: bool,
 }
 
 fn ms(ns: u64) -> String {
@@ -108,6 +111,9 @@ impl Status {
         let w = std::mem::take(&mut self.window);
         let rate = w.sensor_samples as f64 / window.as_secs_f64().max(1e-9);
         let latency = match &self.driver {
+            Some(d) if d.window_cycles > 0 && self.on_virtual_clock => {
+                format!("lat - (virtual clock) | missed {}", d.missed_total)
+            }
             Some(d) if d.window_cycles > 0 => format!(
                 "lat p50 {} p99 {} p99.9 {} max {} ms | missed {}",
                 ms(d.latency_p50_ns),
@@ -166,6 +172,27 @@ mod tests {
         // The window was reset.
         let line = st.line(2.0, Duration::from_secs(1), "all");
         assert!(line.contains("residual -"), "{line}");
+    }
+
+    #[test]
+    fn on_the_virtual_clock_the_rate_is_over_the_window_and_no_latency_is_shown() {
+        let mut st = Status {
+            on_virtual_clock: true,
+            ..Status::default()
+        };
+        st.on_driver_stats(&DriverStats {
+            window_cycles: 150,
+            ..DriverStats::default()
+        });
+        for _ in 0..150 {
+            st.on_sensor(&SensorSample::invalid());
+        }
+        let line = st.line(2.5, Duration::from_millis(1500), "all");
+        assert!(line.contains("loop 100.0 Hz"), "{line}");
+        assert!(line.contains("lat - (virtual clock) | missed 0"), "{line}");
+        st.on_virtual_clock = false;
+        let line = st.line(3.5, Duration::from_secs(1), "all");
+        assert!(line.contains("lat p50 0.00"), "{line}");
     }
 
     #[test]
