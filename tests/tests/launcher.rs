@@ -324,7 +324,7 @@ fn a_driver_stopped_with_sigterm_sends_a_zero_frame_and_restart_never_keeps_it_s
     assert!(output.status.success(), "{}", describe(&output));
     let stdout = String::from_utf8_lossy(&output.stdout);
     assert!(
-        stdout.contains("driver ended (exit code 0); policy Never: not restarted"),
+        stdout.contains("driver ended (exit code 0); policy never: not restarted"),
         "{stdout}"
     );
 }

@@ -36,6 +36,7 @@ pub fn private_locations(uid: u32, run_root: &std::path::Path) -> Option<(PathBu
 
 /// The iceoryx2 config every node of this user's stack is made with.
 pub fn iceoryx_config() -> Result<Config, BusError> {
+    crate::quiet_iceoryx_logging();
     let mut config = Config::global_config().clone();
     let uid = crate::run_state::current_uid();
     if uid == 0 {

@@ -37,11 +37,13 @@ pub struct Bus {
     namespace: String,
 }
 
-/// Quieten iceoryx2's own logging to errors only, unless the user asked for more.
-fn quiet_iceoryx_logging() {
-    if std::env::var_os("IOX2_LOG_LEVEL").is_none() {
-        iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Error);
-    }
+/// Quieten iceoryx2's own logging to errors only, unless IOX2_LOG_LEVEL
+/// asks for another level. Before anything reads iceoryx2's config (`iceoryx_config`): it
+/// warns on every start that no config file was loaded, which is the
+/// stack's normal case.
+pub(crate) fn quiet_iceoryx_logging() {
+    // iceoryx2 itself reads IOX2_LOG_LEVEL only when asked to.
+    iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
 }
 
 /// Removes what processes that died without cleaning up left on the bus
@@ -67,7 +69,6 @@ impl Bus {
     /// Joins the bus as `process` (the node name, e.g. `horton-driver`) in `namespace`.
     /// Creating the node also cleans up nodes that died without cleaning up.
     pub fn join(process: &str, namespace: &str) -> Result<Self, BusError> {
-        quiet_iceoryx_logging();
         let name = NodeName::new(&format!("{process}@{namespace}")).map_err(|e| {
             BusError::new(format!("invalid node name {process}@{namespace}: {e:?}"))
         })?;

@@ -18,8 +18,8 @@ pub struct ExportSummary {
     pub log: Summary,
 }
 
-/// Writes `sensor.csv`, `setpoint.csv`, `pose_cmd.csv`, `safe_cmd.csv` and
-/// `driver_stats.csv` into `out_dir` (created if missing), each with a
+/// Writes `sensor.csv`, `setpoint.csv`, `pose_cmd.csv`, `safe_cmd.csv`,
+/// `driver_stats.csv` and `supervisor_state.csv` (one per recorded topic) into `out_dir` (created if missing), each with a
 /// header row, even when a topic has no records. Damage in the log is
 /// skipped and reported in the returned summary, not an error.
 pub fn export_csv(log: impl Read, out_dir: &Path) -> Result<ExportSummary, LogError> {

@@ -134,7 +134,7 @@ enum Command {
     Plot {
         /// The log file, e.g. runs/<time>/horton.hlog.
         logfile: PathBuf,
-        /// The picture to write (PNG, or SVG with --svg).
+        /// The picture to write (PNG; SVG with --svg or a name ending in .svg).
         #[arg(long, value_name = "FILE")]
         out: PathBuf,
         /// Write SVG instead of PNG.
@@ -210,7 +210,8 @@ enum LogCommand {
     /// or (`--mcap`) one MCAP file with a JSON channel per topic.
     #[command(group(clap::ArgGroup::new("format").required(true).args(["out_dir", "mcap"])))]
     Export {
-        /// Directory for sensor.csv, setpoint.csv, pose_cmd.csv, safe_cmd.csv, driver_stats.csv.
+        /// Directory for sensor.csv, setpoint.csv, pose_cmd.csv, safe_cmd.csv, driver_stats.csv,
+        /// supervisor_state.csv.
         #[arg(long = "csv", value_name = "OUT_DIR")]
         out_dir: Option<PathBuf>,
         /// MCAP file to write (JSON messages with JSON schemas; opens in Foxglove).

@@ -291,6 +291,12 @@ pub fn write(logfile: &Path, out: &Path, svg: bool) -> Result<(), String> {
         fig.end_s
     );
     register_font()?;
+    // An `.svg` name is an SVG without `--svg` (the bitmap backend cannot
+    // write one; any other name is a bitmap of the format its extension names).
+    let svg = svg
+        || out
+            .extension()
+            .is_some_and(|e| e.eq_ignore_ascii_case("svg"));
     if svg {
         let root = SVGBackend::new(out, SIZE).into_drawing_area();
         draw(&root, &fig, &title)

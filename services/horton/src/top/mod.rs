@@ -101,6 +101,15 @@ fn carry_out(ns: &str, action: Action) -> String {
 }
 
 pub fn run(ns: &str, config: Option<&Path>) -> Result<(), String> {
+    // It draws on the terminal and reads keys from it: say so plainly
+    // rather than fail later in the WaitSet or the terminal set-up.
+    // SAFETY: isatty only inspects the descriptors.
+    if unsafe { libc::isatty(0) == 0 || libc::isatty(1) == 0 } {
+        return Err(
+            "horton top needs a terminal on stdin and stdout (for a log of the run: horton up's status lines, or `horton ps`)"
+                .to_string(),
+        );
+    }
     let launcher = state_file::read(ns)?;
     let mut watch = Watch::new(t_max_c(config, &launcher.log_dir)?);
     watch.on_launcher(Ok(launcher));

@@ -38,6 +38,10 @@ pub const STOP_GRACE: Duration = Duration::from_secs(3);
 /// A service that ran at least this long before it died starts again at the
 /// first backoff (it was not crash-looping).
 pub const BACKOFF_RESET_AFTER: Duration = Duration::from_secs(10);
+/// How long a swapped-in controller must stay up before its swap is
+/// reported done: one that exits at once (a missing module, a refused
+/// config) fails the swap with its exit, not hidden in controller.log.
+pub const SWAP_SETTLE: Duration = Duration::from_secs(1);
 
 /// What to run for a service.
 #[derive(Debug, Clone, PartialEq)]
@@ -187,6 +191,16 @@ struct Swap {
     args: Vec<String>,
 }
 
+/// A swapped-in controller that has started and must stay up until `until`.
+#[derive(Debug, Clone)]
+struct SwapSettling {
+    index: usize,
+    pid: u32,
+    /// "controller swapped to `CMD` (pid P)": the reply once it has settled.
+    line: String,
+    until: Duration,
+}
+
 /// The safe stop under way: one service at a time in [`STOP_ORDER`].
 #[derive(Debug, Clone, Copy)]
 struct Shutdown {
@@ -209,6 +223,7 @@ pub struct Stack {
     pub armed: bool,
     pub estop: bool,
     swap: Option<Swap>,
+    swap_settling: Option<SwapSettling>,
     swap_reply: Option<Reply>,
     shutdown: Option<Shutdown>,
     exit_code: u8,
@@ -222,6 +237,7 @@ impl Stack {
             armed: start_armed,
             estop: false,
             swap: None,
+            swap_settling: None,
             swap_reply: None,
             shutdown: None,
             exit_code: horton_exit::OK,
@@ -297,6 +313,15 @@ impl Stack {
         s.pid = None;
         s.kill_at = None;
         s.last_exit = Some(reason.clone());
+        if let Some(w) = self.swap_settling.take_if(|w| w.index == index) {
+            self.swap_reply = Some(Reply::err(format!(
+                "the new controller (pid {}) exited within {} s of its start ({reason}); see \
+                 controller.log; the supervisor keeps the robot at zero while no controller answers",
+                w.pid,
+                SWAP_SETTLE.as_secs_f64()
+            )));
+        }
+        let s = &mut self.services[index];
         if s.state == State::Stopping {
             s.state = State::Stopped;
             if self.swap.as_ref().is_some_and(|w| w.index == index) {
@@ -319,9 +344,9 @@ impl Stack {
         };
         if !restart || self.shutdown.is_some() {
             s.state = State::Stopped;
-            let policy = s.spec.policy.restart;
+            let policy = s.spec.policy.restart.as_str();
             self.note(format!(
-                "{name} ended ({reason}); policy {policy:?}: not restarted"
+                "{name} ended ({reason}); policy {policy}: not restarted"
             ));
             return;
         }
@@ -365,6 +390,9 @@ impl Stack {
     /// Restarts whose backoff has passed, SIGKILLs whose grace has passed,
     /// and the next step of a stop under way.
     pub fn tick(&mut self, now: Duration, spawner: &mut impl Spawner) {
+        if let Some(w) = self.swap_settling.take_if(|w| now >= w.until) {
+            self.swap_reply = Some(Reply::ok(w.line));
+        }
         for i in 0..self.services.len() {
             let s = &mut self.services[i];
             if s.state == State::Stopping
@@ -432,6 +460,9 @@ impl Stack {
         self.shutdown = Some(Shutdown { next: 0 });
         if self.swap.take().is_some() {
             self.swap_reply = Some(Reply::err("the stack is stopping: the swap was abandoned"));
+        }
+        if let Some(w) = self.swap_settling.take() {
+            self.swap_reply = Some(Reply::ok(format!("{}; the stack is stopping", w.line)));
         }
         self.advance_shutdown(now, spawner);
     }
@@ -528,7 +559,7 @@ impl Stack {
         if self.shutdown.is_some() {
             return refuse("the stack is stopping".into());
         }
-        if self.swap.is_some() {
+        if self.swap_under_way() {
             return refuse("a swap is already under way".into());
         }
         self.swap = Some(Swap {
@@ -561,18 +592,25 @@ impl Stack {
             .chain(s.spec.args.iter().cloned())
             .collect::<Vec<_>>()
             .join(" ");
-        let reply = match self.spawn(swap.index, now, spawner) {
+        match self.spawn(swap.index, now, spawner) {
             Ok(()) => {
                 let pid = self.services[swap.index].pid.unwrap_or(0);
                 let line = format!("controller swapped to `{command}` (pid {pid})");
                 self.note(line.clone());
-                Reply::ok(line)
+                // Replied once it has stayed up (tick) or failed (on_exit).
+                self.swap_settling = Some(SwapSettling {
+                    index: swap.index,
+                    pid,
+                    line,
+                    until: now + SWAP_SETTLE,
+                });
             }
-            Err(e) => Reply::err(format!(
-                "{e}; no controller is running (the supervisor keeps the robot at zero)"
-            )),
-        };
-        self.swap_reply = Some(reply);
+            Err(e) => {
+                self.swap_reply = Some(Reply::err(format!(
+                    "{e}; no controller is running (the supervisor keeps the robot at zero)"
+                )));
+            }
+        }
     }
 
     /// The reply to a swap that has finished (or was abandoned), once.
@@ -580,8 +618,9 @@ impl Stack {
         self.swap_reply.take()
     }
 
+    /// From the request until the new controller has settled or failed.
     pub fn swap_under_way(&self) -> bool {
-        self.swap.is_some()
+        self.swap.is_some() || self.swap_settling.is_some()
     }
 
     /// Names of the services that are running.
@@ -1062,6 +1101,17 @@ mod tests {
         let i = s.index_of("controller").unwrap();
         assert_eq!(s.services[i].spec.program, PathBuf::from("python3"));
         assert_eq!(s.services[i].spec.args, vec!["ctl.py".to_string()]);
+        // Replied once the new controller has stayed up for SWAP_SETTLE.
+        run(&mut s, &mut sp, ms(4002), ms(4002) + SWAP_SETTLE - ms(1));
+        assert_eq!(s.take_swap_reply(), None);
+        assert!(s.swap_under_way());
+        run(
+            &mut s,
+            &mut sp,
+            ms(4002) + SWAP_SETTLE,
+            ms(4002) + SWAP_SETTLE,
+        );
+        assert!(!s.swap_under_way());
         let reply = s.take_swap_reply().expect("the swap's reply");
         assert!(
             reply.ok && reply.message.contains("python3 ctl.py"),
@@ -1084,11 +1134,31 @@ mod tests {
         exit(&mut s, &mut sp, "controller", Exit::Code(0), ms(1000));
         assert_eq!(state(&s, "controller"), State::Stopped);
         let answer = s.request(swap_request(), ms(1100), &mut sp);
-        assert!(
-            matches!(answer, Answer::Now(Reply { ok: true, .. })),
-            "{answer:?}"
-        );
+        assert_eq!(answer, Answer::Later);
         assert_eq!(state(&s, "controller"), State::Running);
+        run(&mut s, &mut sp, ms(1100), ms(1100) + SWAP_SETTLE);
+        let reply = s.take_swap_reply().expect("the swap's reply");
+        assert!(reply.ok, "{reply:?}");
+    }
+
+    #[test]
+    fn rule_a_swapped_in_controller_that_exits_at_once_fails_the_swap() {
+        let (mut s, mut sp) = stack();
+        exit(&mut s, &mut sp, "controller", Exit::Code(0), ms(1000));
+        assert_eq!(s.request(swap_request(), ms(1100), &mut sp), Answer::Later);
+        // A config it refuses: exit 78, within the settle time.
+        exit(&mut s, &mut sp, "controller", Exit::Code(78), ms(1300));
+        let reply = s.take_swap_reply().expect("the failed swap's reply");
+        assert!(
+            !reply.ok
+                && reply.message.contains("exit code 78")
+                && reply.message.contains("controller.log"),
+            "{reply:?}"
+        );
+        assert!(!s.swap_under_way());
+        assert_eq!(state(&s, "controller"), State::Refused);
+        // A second swap may follow at once.
+        assert_eq!(s.request(swap_request(), ms(1400), &mut sp), Answer::Later);
     }
 
     #[test]
