@@ -42,8 +42,12 @@ pub struct Bus {
 /// warns on every start that no config file was loaded, which is the
 /// stack's normal case.
 pub(crate) fn quiet_iceoryx_logging() {
-    // iceoryx2 itself reads IOX2_LOG_LEVEL only when asked to.
-    iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
+    // Once per process: iceoryx2 complains about a bad IOX2_LOG_LEVEL on
+    // every read of it.
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error)
+    });
 }
 
 /// Removes what processes that died without cleaning up left on the bus

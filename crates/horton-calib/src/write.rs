@@ -3,7 +3,7 @@
 //! kept (toml_edit edits the document in place).
 
 use horton_safety::ThermalModel;
-use toml_edit::{DocumentMut, Item, Table, Value};
+use toml_edit::{DocumentMut, Item, Table, TableLike, Value};
 
 use crate::uncertainty::BoxNeed;
 
@@ -16,7 +16,7 @@ fn number(x: f64, decimals: usize) -> Value {
 /// Sets `table[key] = v`, keeping the old value's comments and spacing and
 /// the key's own (the comment lines above a key belong to it: an insert
 /// would drop them).
-fn set_keeping_decor(table: &mut Table, key: &str, mut v: Value) {
+fn set_keeping_decor(table: &mut (impl TableLike + ?Sized), key: &str, mut v: Value) {
     match table.get_mut(key) {
         Some(Item::Value(old)) => {
             *v.decor_mut() = old.decor().clone();
@@ -93,10 +93,14 @@ pub struct SimMismatch {
 /// needs the mismatch restated to describe the same robot.
 pub fn restated_sim(text: &str, mismatch: &SimMismatch) -> Result<String, String> {
     let mut doc: DocumentMut = text.parse().map_err(|e| format!("not TOML: {e}"))?;
+    // [sim] is optional (its defaults are an exact robot): add it if missing.
+    if doc.get("sim").is_none() {
+        doc.insert("sim", Item::Table(Table::new()));
+    }
     let sim = doc
         .get_mut("sim")
-        .and_then(Item::as_table_mut)
-        .ok_or("no [sim] table")?;
+        .and_then(Item::as_table_like_mut)
+        .ok_or("`sim` is not a table")?;
     let list = |values: &[f64], decimals: usize| {
         Value::Array(values.iter().map(|&x| number(x, decimals)).collect())
     };
@@ -174,8 +178,17 @@ mod tests {
         for line in text.lines().filter(|l| l.trim_start().starts_with('#')) {
             assert!(out.contains(line), "lost: {line}");
         }
-        let err = restated_sim("[robot]\nport = \"sim\"\n", &mismatch).unwrap_err();
-        assert!(err.contains("[sim]"), "{err}");
+        // A config without [sim] (an exact robot) gets one; an inline one is
+        // set in place.
+        for text in ["[robot]\nport = \"sim\"\n", "sim = { step_s = 0.001 }\n"] {
+            let out = restated_sim(text, &mismatch).unwrap();
+            let doc: DocumentMut = out.parse().unwrap();
+            let a2 = doc["sim"]["a2_mismatch"].as_array().expect("a list");
+            assert_eq!(a2.len(), 10, "{out}");
+            assert_eq!(a2.get(3).and_then(Value::as_float), Some(0.003), "{out}");
+        }
+        let err = restated_sim("sim = 3\n", &mismatch).unwrap_err();
+        assert!(err.contains("`sim`"), "{err}");
     }
 
     #[test]

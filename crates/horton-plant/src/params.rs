@@ -284,24 +284,33 @@ mod tests {
             ambient_offset_c: 2.5,
             ..PlantParams::horton_default().wires[4]
         };
-        // A calibrated model at another step, near but not at the truth.
-        let truth = wire.true_thermal().rediscretize(0.01);
-        let calibrated = WireThermal::from_parts(truth.a1, truth.a2 * 0.97, truth.a3 + 0.01, 0.01);
+        // A calibrated model at another step than the wire's own, near but
+        // not at the truth: 3 % low in heating rate, 5 % short in tau.
+        let truth = wire.true_thermal().rediscretize(0.02);
+        assert_ne!(truth.dt_s, wire.thermal.dt_s, "premise: another step");
+        let tau_s = truth.tau_s() * 0.95;
+        let a1 = (-0.02 / tau_s).exp();
+        let rate = |m: &WireThermal| m.a2 / ((1.0 - m.a1) * m.tau_s());
+        let calibrated = WireThermal::from_parts(
+            a1,
+            0.97 * rate(&truth) * tau_s * (1.0 - a1),
+            (truth.ambient_c() + 0.4) * (1.0 - a1),
+            0.02,
+        );
         let restated = wire.restated_against(calibrated).unwrap();
         assert_eq!(restated.thermal, calibrated);
-        let (want, got) = (
-            wire.true_thermal().rediscretize(0.01),
-            restated.true_thermal(),
-        );
+        let (want, got) = (truth, restated.true_thermal());
         assert!((want.a1 - got.a1).abs() < 1e-12, "{want:?} vs {got:?}");
         assert!((want.a2 / got.a2 - 1.0).abs() < 1e-9, "{want:?} vs {got:?}");
         assert!((want.a3 / got.a3 - 1.0).abs() < 1e-9, "{want:?} vs {got:?}");
-        // The heating rate was 3 % low in the calibrated model: 3/97 more.
+        // The truth against the calibrated model: 1/0.97 the heating rate,
+        // 1/0.95 the time constant, 0.4 C cooler.
         assert!((restated.a2_mismatch - (1.0 / 0.97 - 1.0)).abs() < 1e-9);
-        assert!(restated.tau_mismatch.abs() < 1e-9);
+        assert!((restated.tau_mismatch - (1.0 / 0.95 - 1.0)).abs() < 1e-9);
+        assert!((restated.ambient_offset_c + 0.4).abs() < 1e-9);
         assert_eq!(restated.sensor_lag_s, wire.sensor_lag_s);
         // A model without a time constant cannot carry the mismatch.
-        let memoryless = WireThermal::from_parts(0.0, 1.0, 25.0, 0.01);
+        let memoryless = WireThermal::from_parts(0.0, 1.0, 25.0, 0.02);
         assert_eq!(wire.restated_against(memoryless), None);
     }
 

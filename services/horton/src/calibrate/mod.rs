@@ -296,6 +296,16 @@ fn check_and_write(text: &str, out: &Path) -> Result<(), (u8, String)> {
             format!("the new config does not load: {e}; nothing written"),
         )
     })?;
+    // A fit whose error exceeds its own box leaves the simulated robot
+    // outside it: written (verify passes), but said.
+    if config.robot.port == "sim" {
+        for line in crate::verify::sim_against_box(&config)
+            .iter()
+            .filter(|l| l.ends_with("OUTSIDE"))
+        {
+            eprintln!("horton calibrate: warning: the simulated robot against the new box: {line}");
+        }
+    }
     let report = config.verify();
     let cost = config.conservatism();
     let failures = crate::verify::failures(&report, cost.as_deref());

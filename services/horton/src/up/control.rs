@@ -76,7 +76,8 @@ pub struct ControlServer {
 /// How long a client may take to send its request line.
 const CLIENT_READ_TIMEOUT: Duration = Duration::from_secs(1);
 /// How long a client thread waits for the launcher's answer (a swap waits
-/// for the old controller to stop, up to its 3 s grace).
+/// for the old controller to stop, up to its 3 s grace, then for the new one
+/// to stay up for machine::SWAP_SETTLE).
 const ANSWER_TIMEOUT: Duration = Duration::from_secs(12);
 
 impl ControlServer {

@@ -307,21 +307,38 @@ impl Stack {
 
     /// A child of service `index` ended: decide whether and when it restarts.
     pub fn on_exit(&mut self, index: usize, exit: Exit, now: Duration, spawner: &mut impl Spawner) {
+        // A swapped-in controller that has not settled fails its swap; the
+        // reply says what the launcher does next.
+        let settling = self.swap_settling.take_if(|w| w.index == index);
+        self.decide_after_exit(index, exit, now, spawner);
+        if let Some(w) = settling {
+            let next = match self.services[index].state {
+                State::Backoff => "it is restarted per its restart policy",
+                _ => "it is not restarted",
+            };
+            self.swap_reply = Some(Reply::err(format!(
+                "the new controller (pid {}) exited within {} s of its start ({}); {next}; see \
+                 controller.log; the supervisor keeps the robot at zero while no controller answers",
+                w.pid,
+                SWAP_SETTLE.as_secs_f64(),
+                exit.describe()
+            )));
+        }
+    }
+
+    fn decide_after_exit(
+        &mut self,
+        index: usize,
+        exit: Exit,
+        now: Duration,
+        spawner: &mut impl Spawner,
+    ) {
         let s = &mut self.services[index];
         let name = s.spec.name;
         let reason = exit.describe();
         s.pid = None;
         s.kill_at = None;
         s.last_exit = Some(reason.clone());
-        if let Some(w) = self.swap_settling.take_if(|w| w.index == index) {
-            self.swap_reply = Some(Reply::err(format!(
-                "the new controller (pid {}) exited within {} s of its start ({reason}); see \
-                 controller.log; the supervisor keeps the robot at zero while no controller answers",
-                w.pid,
-                SWAP_SETTLE.as_secs_f64()
-            )));
-        }
-        let s = &mut self.services[index];
         if s.state == State::Stopping {
             s.state = State::Stopped;
             if self.swap.as_ref().is_some_and(|w| w.index == index) {
@@ -1155,10 +1172,50 @@ mod tests {
                 && reply.message.contains("controller.log"),
             "{reply:?}"
         );
+        assert!(reply.message.contains("it is not restarted"), "{reply:?}");
         assert!(!s.swap_under_way());
         assert_eq!(state(&s, "controller"), State::Refused);
         // A second swap may follow at once.
         assert_eq!(s.request(swap_request(), ms(1400), &mut sp), Answer::Later);
+    }
+
+    #[test]
+    fn rule_a_swapped_in_controller_that_crashes_at_once_fails_the_swap_and_restarts() {
+        let (mut s, mut sp) = stack();
+        exit(&mut s, &mut sp, "controller", Exit::Code(0), ms(1000));
+        assert_eq!(s.request(swap_request(), ms(1100), &mut sp), Answer::Later);
+        exit(&mut s, &mut sp, "controller", Exit::Code(1), ms(1200));
+        let reply = s.take_swap_reply().expect("the failed swap's reply");
+        assert!(
+            !reply.ok && reply.message.contains("exit code 1"),
+            "{reply:?}"
+        );
+        assert!(
+            reply.message.contains("restarted per its restart policy"),
+            "{reply:?}"
+        );
+        // The restart is of the new program, and no second reply comes.
+        run(&mut s, &mut sp, ms(1200), ms(1200) + SWAP_SETTLE * 2);
+        assert_eq!(state(&s, "controller"), State::Running);
+        let i = s.index_of("controller").unwrap();
+        assert_eq!(s.services[i].spec.program, PathBuf::from("python3"));
+        assert_eq!(s.take_swap_reply(), None);
+    }
+
+    #[test]
+    fn rule_a_stop_while_a_swapped_in_controller_settles_answers_its_client_once() {
+        let (mut s, mut sp) = stack();
+        exit(&mut s, &mut sp, "controller", Exit::Code(0), ms(1000));
+        assert_eq!(s.request(swap_request(), ms(1100), &mut sp), Answer::Later);
+        s.stop_all(ms(1300), horton_exit::OK, &mut sp);
+        let reply = s.take_swap_reply().expect("the swap's reply");
+        assert!(
+            reply.ok && reply.message.contains("the stack is stopping"),
+            "{reply:?}"
+        );
+        finish(&mut s, &mut sp, ms(1300));
+        run(&mut s, &mut sp, ms(1400), ms(1400) + SWAP_SETTLE);
+        assert_eq!(s.take_swap_reply(), None);
     }
 
     #[test]
