@@ -229,10 +229,10 @@ pub fn run(args: CalibrateArgs) -> u8 {
             return BAD_CONFIG;
         }
     };
-    // On a simulated robot the [sim] mismatch is stated against the old
-    // models: unchanged, the written config would simulate another robot,
+    // On a simulated robot (horton-sim, or horton-hil's plant under
+    // simavr) the [sim] mismatch is stated against the old models: unchanged, the written config would simulate another robot,
     // off the new models by about what calibration just removed.
-    let new_text = if simulated_robot(&config.robot.port) {
+    let new_text = if crate::up::simulated_robot(&config.robot.port).is_some() {
         match same_simulated_robot(&config, &models).and_then(|m| {
             println!("{}", table::sim_restated(&m));
             horton_calib::restated_sim(&new_text, &m)
@@ -256,12 +256,6 @@ pub fn run(args: CalibrateArgs) -> u8 {
             code
         }
     }
-}
-
-/// Whether `robot.port` names a simulated robot whose wires `[sim]` states:
-/// horton-sim or the firmware under simavr (horton-hil's plant).
-fn simulated_robot(port: &str) -> bool {
-    matches!(port, "sim" | "simavr")
 }
 
 /// The `[sim]` mismatch that keeps `config`'s simulated robot the same
@@ -298,7 +292,7 @@ fn check_and_write(text: &str, out: &Path) -> Result<(), (u8, String)> {
     })?;
     // A fit whose error exceeds its own box leaves the simulated robot
     // outside it: written (verify passes), but said.
-    if config.robot.port == "sim" {
+    if config.robot.is_sim() {
         for line in crate::verify::sim_against_box(&config)
             .iter()
             .filter(|l| l.ends_with("OUTSIDE"))

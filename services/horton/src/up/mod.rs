@@ -111,7 +111,7 @@ pub fn load_verified(path: &Path) -> Result<Config, u8> {
 /// declared box (`horton verify` shows the table): a run on a simulator set
 /// outside it, on purpose or by a stale `[sim]`, says so before it starts.
 fn sim_outside_box_warning(config: &Config, port_given: bool) -> Option<String> {
-    if config.robot.port != "sim" || port_given {
+    if !config.robot.is_sim() || port_given {
         return None;
     }
     let outside: Vec<String> = crate::verify::sim_against_box(config)
@@ -130,7 +130,7 @@ fn sim_outside_box_warning(config: &Config, port_given: bool) -> Option<String> 
 /// The simulated robot `horton up` starts (as the service "sim") for
 /// `robot.port`: "sim" is horton-sim, "simavr" the real firmware under
 /// simavr (horton-hil); a device path starts none.
-fn simulated_robot(port: &str) -> Option<&'static str> {
+pub(crate) fn simulated_robot(port: &str) -> Option<&'static str> {
     match port {
         "sim" => Some("horton-sim"),
         "simavr" => Some("horton-hil"),
