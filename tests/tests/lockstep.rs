@@ -2,7 +2,8 @@
 //! processes on the simulator's virtual clock. Two runs of the same scenario
 //! with the same seed write the same ground truth byte for byte; it stays at
 //! or below T_max; the recording holds one setpoint per trajectory instant,
-//! as a punctual player publishes; the run takes less wall time than it simulates; and a
+//! as a punctual player publishes; the run takes less wall time than it simulates,
+//! with the CPUs kept out of deep idle or not (`--let-cpus-sleep`); and a
 //! config without the simulator is refused before anything starts.
 
 use horton_bus::lockstep::EPOCH_NS;
@@ -26,17 +27,15 @@ struct Run {
     stdout: String,
 }
 
-fn lockstep_run(tag: &str) -> Run {
+fn lockstep_run(tag: &str, extra_args: &[&str]) -> Run {
     let ns = namespace(&format!("lockstep_{tag}"));
     let dir = run_dir(&format!("lockstep_{tag}"));
     let config = write_config(&dir, &ns, |t| t);
     let t0 = Instant::now();
-    let up = Up::start(
-        &ns,
-        &dir,
-        &config,
-        &["--lockstep", "--duration", &SIMULATED_S.to_string()],
-    );
+    let duration = SIMULATED_S.to_string();
+    let mut args = vec!["--lockstep", "--duration", &duration];
+    args.extend_from_slice(extra_args);
+    let up = Up::start(&ns, &dir, &config, &args);
     let log_dir = up.log_dir();
     let output = up.wait(Duration::from_secs(120));
     let total_wall = t0.elapsed();
@@ -90,8 +89,27 @@ fn lockstep_is_deterministic_safe_and_faster_than_real_time() {
     // claim of lockstep, with a wide margin), so it runs alongside others.
     let _untimed = untimed();
     bin_dir();
-    let a = lockstep_run("a");
-    let b = lockstep_run("b");
+    // Run b lets the CPUs sleep: how fast the wake-ups are must not change
+    // what is simulated.
+    let a = lockstep_run("a", &[]);
+    let b = lockstep_run("b", &["--let-cpus-sleep"]);
+    // Where the launcher may (root, as in CI), run a holds the CPUs awake
+    // and says so; elsewhere it says why not. Run b does neither.
+    // SAFETY: geteuid has no preconditions.
+    let may_hold = unsafe { libc::geteuid() } == 0
+        && std::path::Path::new(horton_bus::cpu_wakeup::DEVICE).exists();
+    let held_line = "horton: lockstep: the CPUs are kept out of deep idle for the run";
+    assert_eq!(
+        a.stdout.contains(held_line),
+        may_hold,
+        "run a (root: {may_hold}) should say whether it holds the CPUs awake:\n{}",
+        a.stdout
+    );
+    assert!(
+        !b.stdout.contains(held_line),
+        "--let-cpus-sleep still held the CPUs awake:\n{}",
+        b.stdout
+    );
     for (tag, run) in [("a", &a), ("b", &b)] {
         println!(
             "run {tag}: {} truth rows, run phase {:.2} s wall, whole horton up {:.2} s",
@@ -256,4 +274,15 @@ fn lockstep_without_a_simulated_robot_is_refused_before_anything_starts() {
     let text = describe(&out);
     assert_eq!(out.status.code(), Some(2), "{text}");
     assert!(text.contains("--port /dev/ttyACM0"), "{text}");
+
+    // --let-cpus-sleep means something only in lockstep.
+    let out = horton_system_tests::launcher::horton_output(&[
+        "up",
+        "--let-cpus-sleep",
+        "--config",
+        config.to_str().unwrap(),
+    ]);
+    let text = describe(&out);
+    assert_eq!(out.status.code(), Some(2), "{text}");
+    assert!(text.contains("--lockstep"), "{text}");
 }

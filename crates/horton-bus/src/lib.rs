@@ -6,6 +6,7 @@
 //! Services never name iceoryx2 types; they call this crate.
 
 mod clock;
+pub mod cpu_wakeup;
 mod error;
 mod iceoryx_config;
 pub mod realtime;

@@ -1,10 +1,12 @@
-//! `cargo bench -p horton --bench lockstep [-- --runs 3 --seconds 130 --bin-dir DIR]`:
+//! `cargo bench -p horton --bench lockstep [-- --runs 3 --seconds 130 --cpus both --bin-dir DIR]`:
 //! the lockstep goal of issue 9 (the 130-s scenario in at most 2 s of wall
 //! time, docs/ARCHITECTURE.md section 11). Builds the stack in release
 //! (unless `--bin-dir` names binaries already built, e.g. target/debug,
 //! relative to the repository root),
 //! runs `horton up --lockstep --duration 130` on config/horton.toml in its
-//! own namespace a few times, and prints each run's wall time, the share the
+//! own namespace a few times, as `horton up --lockstep` runs by default (the
+//! CPUs kept out of deep idle) and with `--let-cpus-sleep` (`--cpus awake`,
+//! `sleep` or `both`), and prints each run's wall time, the share the
 //! simulator spent waiting for the stack's answers, the CPU its processes
 //! used (user and system: a run whose time goes to the kernel's wake-ups
 //! shows it), and the machine's load.
@@ -19,6 +21,8 @@ struct Options {
     runs: usize,
     seconds: f64,
     bin_dir: Option<PathBuf>,
+    /// `--let-cpus-sleep` off, on: the modes to run, each `runs` times.
+    let_cpus_sleep: Vec<bool>,
 }
 
 fn options() -> Result<Options, String> {
@@ -26,6 +30,7 @@ fn options() -> Result<Options, String> {
         runs: 3,
         seconds: 130.0,
         bin_dir: None,
+        let_cpus_sleep: vec![false, true],
     };
     let mut args = std::env::args().skip(1).filter(|a| a != "--bench");
     while let Some(a) = args.next() {
@@ -42,6 +47,14 @@ fn options() -> Result<Options, String> {
                     .map_err(|e| format!("--seconds: {e}"))?
             }
             "--bin-dir" => o.bin_dir = Some(PathBuf::from(value("--bin-dir")?)),
+            "--cpus" => {
+                o.let_cpus_sleep = match value("--cpus")?.as_str() {
+                    "awake" => vec![false],
+                    "sleep" => vec![true],
+                    "both" => vec![false, true],
+                    other => return Err(format!("--cpus {other:?}: awake, sleep or both")),
+                }
+            }
             other => return Err(format!("unknown argument {other:?}")),
         }
     }
@@ -151,79 +164,96 @@ fn main() -> ExitCode {
         bin_dir.display(),
         load_average()
     );
-    let mut walls = Vec::new();
-    for run in 0..o.runs {
-        let log_dir = dir.join(format!("run{run}"));
-        let cpu_before = children_cpu_s();
-        let launched = std::time::Instant::now();
-        let out = Command::new(bin_dir.join("horton"))
-            .arg("up")
-            .arg("--lockstep")
-            .arg("--duration")
-            .arg(o.seconds.to_string())
-            .arg("--config")
-            .arg(&config)
-            .arg("--log-dir")
-            .arg(&log_dir)
-            .env("IOX2_LOG_LEVEL", "Error")
-            .env_remove("CARGO_PKG_NAME")
-            .stdin(Stdio::null())
-            .output();
-        // Taken as the launcher returns, before this bench reads its logs.
-        let launcher_wall_s = launched.elapsed().as_secs_f64();
-        let cpu_after = children_cpu_s();
-        let out = match out {
-            Ok(o) => o,
-            Err(e) => {
-                eprintln!("lockstep bench: cannot run horton up: {e}");
-                return ExitCode::FAILURE;
-            }
-        };
-        let stdout = String::from_utf8_lossy(&out.stdout);
-        let Some(wall) = wall_s(&stdout).filter(|_| out.status.success()) else {
-            eprintln!(
-                "lockstep bench: run {run} failed ({}):\n{stdout}\n{}",
-                out.status,
-                String::from_utf8_lossy(&out.stderr)
-            );
-            return ExitCode::FAILURE;
-        };
-        let (waited, late) = sim_waits(&log_dir).unwrap_or((f64::NAN, 0));
-        let (user_s, sys_s) = (cpu_after.0 - cpu_before.0, cpu_after.1 - cpu_before.1);
-        // The CPU of every process of the run, the launcher and the
-        // simulator included, over the launcher's whole run (start-up and
-        // shutdown too): the same span.
-        let cores_used = (user_s + sys_s) / launcher_wall_s;
-        println!(
-            "lockstep bench: run {run}: {} s simulated in {wall:.2} s wall ({:.0} x real time, \
-             {:.0} us per {:.0}-ms period), {waited:.2} s of it the simulator waiting for the stack's answers, \
-             {late} answers late; CPU of all its processes {:.2} s (user {user_s:.2}, system {sys_s:.2}) \
-             in the launcher's {launcher_wall_s:.2} s, {cores_used:.2} of the {cores} cores on average; load {}",
-            o.seconds,
-            o.seconds / wall,
-            wall / (o.seconds / period_s) * 1e6,
-            period_s * 1e3,
-            user_s + sys_s,
-            load_average()
-        );
-        walls.push(wall);
-    }
-    walls.sort_by(f64::total_cmp);
-    let median = walls[walls.len() / 2];
-    println!(
-        "lockstep bench: median {median:.2} s wall for {} s simulated (best {:.2} s); goal <= {GOAL_WALL_S} s for 130 s: {}",
-        o.seconds,
-        walls[0],
-        if o.seconds == 130.0 {
-            if median <= GOAL_WALL_S {
-                "met"
-            } else {
-                "not met"
-            }
+    for &let_cpus_sleep in &o.let_cpus_sleep {
+        let mode = if let_cpus_sleep {
+            "--let-cpus-sleep"
         } else {
-            "not a 130-s run"
+            "default"
+        };
+        let mut walls = Vec::new();
+        let mut held_awake = 0;
+        for run in 0..o.runs {
+            let log_dir = dir.join(format!("run{run}{}", if let_cpus_sleep { "s" } else { "" }));
+            let cpu_before = children_cpu_s();
+            let launched = std::time::Instant::now();
+            let mut up = Command::new(bin_dir.join("horton"));
+            up.arg("up")
+                .arg("--lockstep")
+                .arg("--duration")
+                .arg(o.seconds.to_string())
+                .arg("--config")
+                .arg(&config)
+                .arg("--log-dir")
+                .arg(&log_dir)
+                .env("IOX2_LOG_LEVEL", "Error")
+                .env_remove("CARGO_PKG_NAME")
+                .stdin(Stdio::null());
+            if let_cpus_sleep {
+                up.arg("--let-cpus-sleep");
+            }
+            let out = up.output();
+            // Taken as the launcher returns, before this bench reads its logs.
+            let launcher_wall_s = launched.elapsed().as_secs_f64();
+            let cpu_after = children_cpu_s();
+            let out = match out {
+                Ok(o) => o,
+                Err(e) => {
+                    eprintln!("lockstep bench: cannot run horton up: {e}");
+                    return ExitCode::FAILURE;
+                }
+            };
+            let stdout = String::from_utf8_lossy(&out.stdout);
+            let Some(wall) = wall_s(&stdout).filter(|_| out.status.success()) else {
+                eprintln!(
+                    "lockstep bench: run {run} failed ({}):\n{stdout}\n{}",
+                    out.status,
+                    String::from_utf8_lossy(&out.stderr)
+                );
+                return ExitCode::FAILURE;
+            };
+            let awake = stdout.contains("horton: lockstep: the CPUs are kept out of deep idle");
+            held_awake += usize::from(awake);
+            let (waited, late) = sim_waits(&log_dir).unwrap_or((f64::NAN, 0));
+            let (user_s, sys_s) = (cpu_after.0 - cpu_before.0, cpu_after.1 - cpu_before.1);
+            // The CPU of every process of the run, the launcher and the
+            // simulator included, over the launcher's whole run (start-up and
+            // shutdown too): the same span. Idle polling is the idle task's,
+            // not in it.
+            let cores_used = (user_s + sys_s) / launcher_wall_s;
+            println!(
+                "lockstep bench: {mode} run {run} (CPUs {}): {} s simulated in {wall:.2} s wall ({:.0} x real time, \
+                 {:.0} us per {:.0}-ms period), {waited:.2} s of it the simulator waiting for the stack's answers, \
+                 {late} answers late; CPU of all its processes {:.2} s (user {user_s:.2}, system {sys_s:.2}) \
+                 in the launcher's {launcher_wall_s:.2} s, {cores_used:.2} of the {cores} cores on average; load {}",
+                if awake { "kept awake" } else { "may sleep" },
+                o.seconds,
+                o.seconds / wall,
+                wall / (o.seconds / period_s) * 1e6,
+                period_s * 1e3,
+                user_s + sys_s,
+                load_average()
+            );
+            walls.push(wall);
         }
-    );
+        walls.sort_by(f64::total_cmp);
+        let median = walls[walls.len() / 2];
+        // The goal is judged on `horton up --lockstep` as a user runs it.
+        let verdict = if let_cpus_sleep {
+            "not the default mode"
+        } else if o.seconds != 130.0 {
+            "not a 130-s run"
+        } else if held_awake < o.runs {
+            "not judged: the launcher could not keep the CPUs awake (see its warning)"
+        } else if median <= GOAL_WALL_S {
+            "met"
+        } else {
+            "not met"
+        };
+        println!(
+            "lockstep bench: {mode}: median {median:.2} s wall for {} s simulated (best {:.2} s); goal <= {GOAL_WALL_S} s for 130 s: {verdict}",
+            o.seconds, walls[0],
+        );
+    }
     let _ = std::fs::remove_dir_all(&dir);
     ExitCode::SUCCESS
 }

@@ -58,9 +58,14 @@ enum Command {
         port: Option<String>,
         /// Run on the simulator's clock, stepped only when the stack has answered: a run
         /// takes as long as its computation, and --duration counts simulated seconds
-        /// (robot.port = "sim" only).
+        /// (robot.port = "sim" or "simavr" only). It keeps the CPUs out of deep idle
+        /// while it runs (/dev/cpu_dma_latency, where permitted): each step is seven
+        /// wake-ups, and a sleeping CPU wakes slowly.
         #[arg(long)]
         lockstep: bool,
+        /// With --lockstep: let the CPUs sleep when idle (slower; no idle polling).
+        #[arg(long, requires = "lockstep")]
+        let_cpus_sleep: bool,
     },
     /// Show the services of the running stack: pid, state, restarts, uptime, last exit.
     Ps {
@@ -233,6 +238,7 @@ fn main() -> ExitCode {
             controller,
             port,
             lockstep,
+            let_cpus_sleep,
         } => {
             if let Some(d) = duration
                 && !(d.is_finite() && d > 0.0)
@@ -247,6 +253,7 @@ fn main() -> ExitCode {
                 controller,
                 port,
                 lockstep,
+                keep_cpus_awake: lockstep && !let_cpus_sleep,
             })
         }
         Command::Ps { ns, config } => {

@@ -31,6 +31,8 @@ pub struct UpArgs {
     pub port: Option<String>,
     /// Run on the simulator's virtual clock (`--lockstep`; `duration_s` is simulated).
     pub lockstep: bool,
+    /// Hold the CPUs out of deep idle for the run (lockstep without `--let-cpus-sleep`).
+    pub keep_cpus_awake: bool,
 }
 
 fn new_run_dir() -> PathBuf {
@@ -392,6 +394,8 @@ pub fn run(args: UpArgs) -> u8 {
             l.path.display()
         );
     }
+    // Held until the run ends: the kernel withdraws it when this is dropped.
+    let _cpus_kept_awake = args.keep_cpus_awake.then(cpus_kept_awake).flatten();
     let start = Instant::now();
     let clock = || start.elapsed();
     stack.start_all(clock(), &mut children);
@@ -542,6 +546,26 @@ pub fn run(args: UpArgs) -> u8 {
     }
     drop(topics);
     exit_code
+}
+
+/// Lockstep's request to keep the CPUs out of deep idle, with one line
+/// saying whether it holds (a run without it is correct, only slower).
+fn cpus_kept_awake() -> Option<horton_bus::cpu_wakeup::CpusKeptAwake> {
+    match horton_bus::cpu_wakeup::keep_cpus_awake() {
+        Ok(hold) => {
+            println!(
+                "horton: lockstep: the CPUs are kept out of deep idle for the run ({} = 0 us; --let-cpus-sleep to not)",
+                horton_bus::cpu_wakeup::DEVICE
+            );
+            Some(hold)
+        }
+        Err(why) => {
+            eprintln!(
+                "horton: lockstep: warning: cannot keep the CPUs out of deep idle ({why}); each step waits on sleeping CPUs, so the run is slower"
+            );
+            None
+        }
+    }
 }
 
 /// Every how many ticks an unchanged arm_state wakes its listeners.
