@@ -45,10 +45,11 @@ hil *ARGS:
 
 # The paper's balancing-and-push test (130 s, the push on L3 from 40 to 77 s), then its
 # Fig. 4 (fig4.png) and paper.md (the paper's outcomes beside this run's) in runs/paper-<time>/.
-paper:
+# ARGS go to `horton up`, e.g. --let-cpus-sleep.
+paper *ARGS:
     #!/usr/bin/env bash
     set -euo pipefail
     dir="runs/paper-$(date -u +%Y%m%dT%H%M%SZ)"
-    cargo run --release -p horton -- up --lockstep --duration 130 --log-dir "$dir"
+    cargo run --release -p horton -- up --lockstep --duration 130 --log-dir "$dir" {{ARGS}}
     cargo run --release -q -p horton -- plot "$dir/horton.hlog" --out "$dir/fig4.png"
     cargo run --release -q -p horton -- paper "$dir"

@@ -25,6 +25,24 @@ struct Run {
     /// The whole `horton up`, start-up and shutdown included.
     total_wall: Duration,
     stdout: String,
+    stderr: String,
+    /// The launcher was seen with the PM QoS device open during the run.
+    held_the_device: bool,
+}
+
+/// Whether process `pid` has `/dev/cpu_dma_latency` open: the request is
+/// in force exactly while it does. Its own file descriptors, so another
+/// test's lockstep run does not count.
+fn holds_the_device(pid: u32) -> bool {
+    std::fs::read_dir(format!("/proc/{pid}/fd"))
+        .map(|fds| {
+            fds.flatten().any(|fd| {
+                std::fs::read_link(fd.path()).is_ok_and(|target| {
+                    target == std::path::Path::new(horton_bus::cpu_wakeup::DEVICE)
+                })
+            })
+        })
+        .unwrap_or(false)
 }
 
 fn lockstep_run(tag: &str, extra_args: &[&str]) -> Run {
@@ -37,6 +55,14 @@ fn lockstep_run(tag: &str, extra_args: &[&str]) -> Run {
     args.extend_from_slice(extra_args);
     let up = Up::start(&ns, &dir, &config, &args);
     let log_dir = up.log_dir();
+    // Watched until it holds the device or exits (a bounded wait on the
+    // launcher's own end).
+    let pid = up.pid();
+    let mut held_the_device = false;
+    while !held_the_device && launcher::alive(pid) && t0.elapsed() < Duration::from_secs(120) {
+        held_the_device = holds_the_device(pid);
+        std::thread::sleep(Duration::from_millis(1));
+    }
     let output = up.wait(Duration::from_secs(120));
     let total_wall = t0.elapsed();
     let text = describe(&output);
@@ -45,6 +71,7 @@ fn lockstep_run(tag: &str, extra_args: &[&str]) -> Run {
         "horton up --lockstep failed: {text}"
     );
     let stdout = String::from_utf8_lossy(&output.stdout).to_string();
+    let stderr = String::from_utf8_lossy(&output.stderr).to_string();
     let line = stdout
         .lines()
         .find(|l| l.starts_with("horton: lockstep: simulated "))
@@ -80,6 +107,8 @@ fn lockstep_run(tag: &str, extra_args: &[&str]) -> Run {
         run_wall_s,
         total_wall,
         stdout,
+        stderr,
+        held_the_device,
     }
 }
 
@@ -93,23 +122,6 @@ fn lockstep_is_deterministic_safe_and_faster_than_real_time() {
     // what is simulated.
     let a = lockstep_run("a", &[]);
     let b = lockstep_run("b", &["--let-cpus-sleep"]);
-    // Where the launcher may (root, as in CI), run a holds the CPUs awake
-    // and says so; elsewhere it says why not. Run b does neither.
-    // SAFETY: geteuid has no preconditions.
-    let may_hold = unsafe { libc::geteuid() } == 0
-        && std::path::Path::new(horton_bus::cpu_wakeup::DEVICE).exists();
-    let held_line = "horton: lockstep: the CPUs are kept out of deep idle for the run";
-    assert_eq!(
-        a.stdout.contains(held_line),
-        may_hold,
-        "run a (root: {may_hold}) should say whether it holds the CPUs awake:\n{}",
-        a.stdout
-    );
-    assert!(
-        !b.stdout.contains(held_line),
-        "--let-cpus-sleep still held the CPUs awake:\n{}",
-        b.stdout
-    );
     for (tag, run) in [("a", &a), ("b", &b)] {
         println!(
             "run {tag}: {} truth rows, run phase {:.2} s wall, whole horton up {:.2} s",
@@ -139,6 +151,36 @@ fn lockstep_is_deterministic_safe_and_faster_than_real_time() {
             lb.get(first).unwrap_or(&"(end)")
         );
     }
+
+    // Where this process may open the device (root, as in CI), run a holds
+    // the request for its run and says so; elsewhere it warns why not. Run
+    // b does neither.
+    let may_hold = std::fs::OpenOptions::new()
+        .write(true)
+        .open(horton_bus::cpu_wakeup::DEVICE)
+        .is_ok();
+    let held_line = "horton: lockstep: the CPUs are kept out of deep idle for the run";
+    let warning = "horton: lockstep: warning: cannot keep the CPUs out of deep idle";
+    let output_of = |run: &Run| format!("stdout:\n{}\nstderr:\n{}", run.stdout, run.stderr);
+    assert_eq!(
+        (a.held_the_device, a.stdout.contains(held_line)),
+        (may_hold, may_hold),
+        "run a should hold {} for its run (seen open, said so) exactly when it may be opened (here: {may_hold}):\n{}",
+        horton_bus::cpu_wakeup::DEVICE,
+        output_of(&a)
+    );
+    assert_eq!(
+        a.stderr.contains(warning),
+        !may_hold,
+        "run a should warn exactly when it cannot hold the device (here it can: {may_hold}):\n{}",
+        output_of(&a)
+    );
+    assert!(
+        !b.held_the_device && !b.stdout.contains(held_line) && !b.stderr.contains(warning),
+        "--let-cpus-sleep still asked for the CPUs to be kept awake (device seen open: {}):\n{}",
+        b.held_the_device,
+        output_of(&b)
+    );
 
     // The ground truth covers the whole simulated span, one row per plant step.
     let config = write_config(&run_dir("lockstep_scenario"), "unused", |t| t);

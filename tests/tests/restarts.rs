@@ -1,7 +1,7 @@
 //! Restart policies, counted exactly: a controller that always crashes is
 //! restarted `max_restarts` times and then reported failed; `horton up`
 //! exits non-zero and the robot stays safe. `horton ps` and `horton kill`
-//! work on the running stack.
+//! work on the running stack, and ps shows a SIGSTOPped service as sigstopped.
 
 use horton_system_tests::*;
 use std::process::Command;
@@ -48,6 +48,25 @@ fn a_controller_that_always_crashes_hits_its_restart_cap() {
             .lines()
             .any(|l| l.starts_with("controller") && l.contains("failed")),
         "{ps_text}"
+    );
+    // A service stopped by a signal shows as sigstopped, not running.
+    let stop = Command::new(bin.join("horton"))
+        .args(["kill", "trajectory", "--signal", "STOP", "--ns", &ns])
+        .output()
+        .unwrap();
+    assert!(stop.status.success(), "{}", describe(&stop));
+    wait_until(
+        Duration::from_secs(5),
+        "horton ps to show the SIGSTOPped trajectory player as sigstopped",
+        || {
+            let ps = Command::new(bin.join("horton"))
+                .args(["ps", "--ns", &ns])
+                .output()
+                .unwrap();
+            String::from_utf8_lossy(&ps.stdout)
+                .lines()
+                .any(|l| l.starts_with("trajectory") && l.contains(" sigstopped "))
+        },
     );
     let kill = Command::new(bin.join("horton"))
         .args(["kill", "trajectory", "--signal", "KILL", "--ns", &ns])

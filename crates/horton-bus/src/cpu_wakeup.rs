@@ -7,7 +7,7 @@
 //! has just gone idle. On a VM an idle vCPU halts, and waking it costs a
 //! trip through the hypervisor; with the request the idle CPUs poll, and a
 //! wake-up is a flag the polling CPU sees. Measured here (2-core VM): the
-//! 130-s scenario in 1.2-1.4 s of wall time with it, 3.5-3.8 s without.
+//! 130-s scenario in 1.1-1.4 s of wall time with it, 3.2-4.1 s without.
 //! Polling burns the idle CPUs for the run's few seconds, so only lockstep
 //! asks for it, and `horton up --let-cpus-sleep` does without.
 
@@ -59,18 +59,15 @@ mod tests {
 
     #[test]
     fn the_request_is_in_force_while_it_lives() {
-        // SAFETY: geteuid has no preconditions.
-        let root = unsafe { libc::geteuid() } == 0;
+        // Whether this process may open it at all (root, or granted).
+        let may_open = OpenOptions::new().write(true).open(DEVICE).is_ok();
         match keep_cpus_awake() {
             Ok(hold) => {
                 assert_eq!(latency_in_force_us(), Ok(0));
                 drop(hold);
             }
             Err(why) => {
-                assert!(
-                    !(root && std::path::Path::new(DEVICE).exists()),
-                    "root was refused: {why}"
-                );
+                assert!(!may_open, "the device opens, yet the request failed: {why}");
                 assert!(why.starts_with(DEVICE), "{why}");
             }
         }

@@ -6,7 +6,7 @@
 //! runs `horton up --lockstep --duration 130` on config/horton.toml in its
 //! own namespace a few times, as `horton up --lockstep` runs by default (the
 //! CPUs kept out of deep idle) and with `--let-cpus-sleep` (`--cpus awake`,
-//! `sleep` or `both`), and prints each run's wall time, the share the
+//! `sleep` or `both`; the modes take turns run by run), and prints each run's wall time, the share the
 //! simulator spent waiting for the stack's answers, the CPU its processes
 //! used (user and system: a run whose time goes to the kernel's wake-ups
 //! shows it), and the machine's load.
@@ -164,15 +164,21 @@ fn main() -> ExitCode {
         bin_dir.display(),
         load_average()
     );
-    for &let_cpus_sleep in &o.let_cpus_sleep {
-        let mode = if let_cpus_sleep {
+    // Per mode: the runs' wall times and how many held the CPUs awake.
+    let mut walls = vec![Vec::new(); o.let_cpus_sleep.len()];
+    let mut held_awake = vec![0; o.let_cpus_sleep.len()];
+    let mode_name = |let_cpus_sleep: bool| {
+        if let_cpus_sleep {
             "--let-cpus-sleep"
         } else {
             "default"
-        };
-        let mut walls = Vec::new();
-        let mut held_awake = 0;
-        for run in 0..o.runs {
+        }
+    };
+    // The modes take turns run by run, so a host whose speed drifts
+    // weighs on both alike.
+    for run in 0..o.runs {
+        for (m, &let_cpus_sleep) in o.let_cpus_sleep.iter().enumerate() {
+            let mode = mode_name(let_cpus_sleep);
             let log_dir = dir.join(format!("run{run}{}", if let_cpus_sleep { "s" } else { "" }));
             let cpu_before = children_cpu_s();
             let launched = std::time::Instant::now();
@@ -203,16 +209,23 @@ fn main() -> ExitCode {
                 }
             };
             let stdout = String::from_utf8_lossy(&out.stdout);
+            let stderr = String::from_utf8_lossy(&out.stderr);
             let Some(wall) = wall_s(&stdout).filter(|_| out.status.success()) else {
                 eprintln!(
-                    "lockstep bench: run {run} failed ({}):\n{stdout}\n{}",
+                    "lockstep bench: {mode} run {run} failed ({}):\n{stdout}\n{stderr}",
                     out.status,
-                    String::from_utf8_lossy(&out.stderr)
                 );
                 return ExitCode::FAILURE;
             };
             let awake = stdout.contains("horton: lockstep: the CPUs are kept out of deep idle");
-            held_awake += usize::from(awake);
+            held_awake[m] += usize::from(awake);
+            // The launcher's reason, where it could not hold them.
+            for warning in stderr
+                .lines()
+                .filter(|l| l.contains("cannot keep the CPUs out of deep idle"))
+            {
+                println!("lockstep bench: {mode} run {run}: {warning}");
+            }
             let (waited, late) = sim_waits(&log_dir).unwrap_or((f64::NAN, 0));
             let (user_s, sys_s) = (cpu_after.0 - cpu_before.0, cpu_after.1 - cpu_before.1);
             // The CPU of every process of the run, the launcher and the
@@ -233,25 +246,30 @@ fn main() -> ExitCode {
                 user_s + sys_s,
                 load_average()
             );
-            walls.push(wall);
+            walls[m].push(wall);
         }
+    }
+    for (m, &let_cpus_sleep) in o.let_cpus_sleep.iter().enumerate() {
+        let walls = &mut walls[m];
         walls.sort_by(f64::total_cmp);
         let median = walls[walls.len() / 2];
         // The goal is judged on `horton up --lockstep` as a user runs it.
         let verdict = if let_cpus_sleep {
-            "not the default mode"
+            "not judged (--let-cpus-sleep)"
         } else if o.seconds != 130.0 {
-            "not a 130-s run"
-        } else if held_awake < o.runs {
-            "not judged: the launcher could not keep the CPUs awake (see its warning)"
+            "not judged (not a 130-s run)"
+        } else if held_awake[m] < o.runs {
+            "not judged: the launcher could not keep the CPUs awake (its warning is above)"
         } else if median <= GOAL_WALL_S {
             "met"
         } else {
             "not met"
         };
         println!(
-            "lockstep bench: {mode}: median {median:.2} s wall for {} s simulated (best {:.2} s); goal <= {GOAL_WALL_S} s for 130 s: {verdict}",
-            o.seconds, walls[0],
+            "lockstep bench: {}: median {median:.2} s wall for {} s simulated (best {:.2} s); goal <= {GOAL_WALL_S} s for 130 s: {verdict}",
+            mode_name(let_cpus_sleep),
+            o.seconds,
+            walls[0],
         );
     }
     let _ = std::fs::remove_dir_all(&dir);

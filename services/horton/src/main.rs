@@ -59,8 +59,9 @@ enum Command {
         /// Run on the simulator's clock, stepped only when the stack has answered: a run
         /// takes as long as its computation, and --duration counts simulated seconds
         /// (robot.port = "sim" or "simavr" only). It keeps the CPUs out of deep idle
-        /// while it runs (/dev/cpu_dma_latency, where permitted): each step is seven
-        /// wake-ups, and a sleeping CPU wakes slowly.
+        /// while it runs (/dev/cpu_dma_latency: root or write access to it; otherwise
+        /// one warning and a slower run): each step is seven wake-ups, and a sleeping
+        /// CPU wakes slowly.
         #[arg(long)]
         lockstep: bool,
         /// With --lockstep: let the CPUs sleep when idle (slower; no idle polling).

@@ -36,11 +36,21 @@ pub fn ps(ns: &str) -> Result<(), String> {
         "service", "pid", "state", "restarts", "uptime"
     );
     for r in &s.services {
+        // A service the launcher counts as running may be stopped by a
+        // signal (`horton kill --signal STOP`): the kernel knows, not it.
+        let stopped = r.pid.is_some_and(|pid| {
+            process_state(pid) == Some('T')
+                && state_file::process_start_time(pid).is_some_and(|t| Some(t) == r.start_time)
+        });
         println!(
             "{:<11} {:>7} {:<11} {:>8} {:>8.1}s  {}",
             r.name,
             r.pid.map(|p| p.to_string()).unwrap_or_else(|| "-".into()),
-            r.state,
+            if stopped {
+                "sigstopped"
+            } else {
+                r.state.as_str()
+            },
             r.restarts,
             r.uptime_s,
             r.last_exit.as_deref().unwrap_or("-")
@@ -134,6 +144,17 @@ fn check_same_process(
     Ok(())
 }
 
+/// The process's state letter in /proc (R, S, D, T for stopped, Z...).
+fn process_state(pid: u32) -> Option<char> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    stat.rsplit_once(')')?
+        .1
+        .split_whitespace()
+        .next()?
+        .chars()
+        .next()
+}
+
 fn parent_pid(pid: u32) -> Option<u32> {
     let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
     stat.rsplit_once(')')?
@@ -147,6 +168,33 @@ fn parent_pid(pid: u32) -> Option<u32> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_process_stopped_by_a_signal_reads_as_state_t() {
+        let mut child = std::process::Command::new("sleep")
+            .arg("30")
+            .spawn()
+            .unwrap();
+        let pid = child.id();
+        assert_ne!(
+            process_state(pid),
+            Some('T'),
+            "a fresh sleep is not stopped"
+        );
+        // SAFETY: kill has no memory preconditions; pid is our own child.
+        unsafe { libc::kill(pid as i32, libc::SIGSTOP) };
+        let deadline = std::time::Instant::now() + std::time::Duration::from_secs(5);
+        while process_state(pid) != Some('T') {
+            assert!(
+                std::time::Instant::now() < deadline,
+                "pid {pid} not stopped 5 s after SIGSTOP: {:?}",
+                process_state(pid)
+            );
+            std::thread::sleep(std::time::Duration::from_millis(1));
+        }
+        child.kill().unwrap();
+        child.wait().unwrap();
+    }
 
     #[test]
     fn kill_refuses_a_pid_whose_start_time_differs_from_the_state_file() {

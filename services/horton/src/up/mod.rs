@@ -561,7 +561,7 @@ fn cpus_kept_awake() -> Option<horton_bus::cpu_wakeup::CpusKeptAwake> {
         }
         Err(why) => {
             eprintln!(
-                "horton: lockstep: warning: cannot keep the CPUs out of deep idle ({why}); each step waits on sleeping CPUs, so the run is slower"
+                "horton: lockstep: warning: cannot keep the CPUs out of deep idle ({why}); each step may wait on sleeping CPUs, so the run may be slower"
             );
             None
         }

@@ -112,10 +112,10 @@ impl Status {
         let rate = w.sensor_samples as f64 / window.as_secs_f64().max(1e-9);
         let latency = match &self.driver {
             Some(d) if d.window_cycles > 0 && self.on_virtual_clock => {
-                format!("lat - (virtual clock) | missed {}", d.missed_total)
+                format!("lat - (virtual clock) | missed {} so far", d.missed_total)
             }
             Some(d) if d.window_cycles > 0 => format!(
-                "lat p50 {} p99 {} p99.9 {} max {} ms | missed {}",
+                "lat p50 {} p99 {} p99.9 {} max {} ms | missed {} so far",
                 ms(d.latency_p50_ns),
                 ms(d.latency_p99_ns),
                 ms(d.latency_p999_ns),
@@ -135,7 +135,7 @@ impl Status {
             None => "-".to_string(),
         };
         format!(
-            "[{elapsed_s:6.1}s] loop {rate:5.1} Hz | {latency} | limited {} | Tmax seen {:.1} C | residual {residual} | gaps sensor {} cmd {}{faults} | up {services}",
+            "[{elapsed_s:6.1}s] loop {rate:5.1} Hz | {latency} | limited {} | hottest {:.1} C | residual {residual} | gaps sensor {} cmd {}{faults} | up {services}",
             wire_list(w.limited),
             w.max_temp_c,
             self.sensor_gaps.gaps,
@@ -189,7 +189,10 @@ mod tests {
         }
         let line = st.line(2.5, Duration::from_millis(1500), "all");
         assert!(line.contains("loop 100.0 Hz"), "{line}");
-        assert!(line.contains("lat - (virtual clock) | missed 0"), "{line}");
+        assert!(
+            line.contains("lat - (virtual clock) | missed 0 so far"),
+            "{line}"
+        );
         st.on_virtual_clock = false;
         let line = st.line(3.5, Duration::from_secs(1), "all");
         assert!(line.contains("lat p50 0.00"), "{line}");
