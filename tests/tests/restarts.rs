@@ -50,20 +50,13 @@ fn a_controller_that_always_crashes_hits_its_restart_cap() {
         "{ps_text}"
     );
     // A service stopped by a signal shows as sigstopped, not running.
-    let stop = Command::new(bin.join("horton"))
-        .args(["kill", "trajectory", "--signal", "STOP", "--ns", &ns])
-        .output()
-        .unwrap();
+    let stop = launcher::horton_output(&["kill", "trajectory", "--signal", "STOP", "--ns", &ns]);
     assert!(stop.status.success(), "{}", describe(&stop));
     wait_until(
         Duration::from_secs(5),
         "horton ps to show the SIGSTOPped trajectory player as sigstopped",
         || {
-            let ps = Command::new(bin.join("horton"))
-                .args(["ps", "--ns", &ns])
-                .output()
-                .unwrap();
-            String::from_utf8_lossy(&ps.stdout)
+            String::from_utf8_lossy(&launcher::horton_output(&["ps", "--ns", &ns]).stdout)
                 .lines()
                 .any(|l| l.starts_with("trajectory") && l.contains(" sigstopped "))
         },

@@ -40,7 +40,7 @@ pub fn ps(ns: &str) -> Result<(), String> {
         // signal (`horton kill --signal STOP`): the kernel knows, not it.
         let stopped = r.pid.is_some_and(|pid| {
             process_state(pid) == Some('T')
-                && state_file::process_start_time(pid).is_some_and(|t| Some(t) == r.start_time)
+                && check_same_process(&r.name, pid, r.start_time, s.launcher_pid).is_ok()
         });
         println!(
             "{:<11} {:>7} {:<11} {:>8} {:>8.1}s  {}",
@@ -146,23 +146,11 @@ fn check_same_process(
 
 /// The process's state letter in /proc (R, S, D, T for stopped, Z...).
 fn process_state(pid: u32) -> Option<char> {
-    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
-    stat.rsplit_once(')')?
-        .1
-        .split_whitespace()
-        .next()?
-        .chars()
-        .next()
+    state_file::proc_stat_field(pid, 3)?.chars().next()
 }
 
 fn parent_pid(pid: u32) -> Option<u32> {
-    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
-    stat.rsplit_once(')')?
-        .1
-        .split_whitespace()
-        .nth(1)?
-        .parse()
-        .ok()
+    state_file::proc_stat_field(pid, 4)?.parse().ok()
 }
 
 #[cfg(test)]

@@ -78,9 +78,18 @@ pub fn read(namespace: &str) -> Result<LauncherState, String> {
 /// `/proc/<pid>/stat`), `None` when there is no such process. A recycled pid
 /// has another start time.
 pub fn process_start_time(pid: u32) -> Option<u64> {
+    proc_stat_field(pid, 22)?.parse().ok()
+}
+
+/// Field `field` (3 or later, numbered as in proc(5): 3 the state, 4 the
+/// parent pid, 22 the start time) of `/proc/<pid>/stat`, `None` when there
+/// is no such process.
+pub fn proc_stat_field(pid: u32, field: usize) -> Option<String> {
     let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
     // The command name (field 2) is in parentheses and may hold spaces.
     let after_name = stat.rsplit_once(')')?.1;
-    // Fields from 3 on; the start time is field 22.
-    after_name.split_whitespace().nth(22 - 3)?.parse().ok()
+    after_name
+        .split_whitespace()
+        .nth(field.checked_sub(3)?)
+        .map(str::to_string)
 }
