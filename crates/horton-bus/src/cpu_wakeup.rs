@@ -12,7 +12,7 @@
 //! asks for it, and `horton up --let-cpus-sleep` does without.
 
 use std::fs::{File, OpenOptions};
-use std::io::{Read, Write};
+use std::io::Write;
 
 /// The kernel's PM QoS device for the CPUs' wake-up latency.
 pub const DEVICE: &str = "/dev/cpu_dma_latency";
@@ -43,19 +43,20 @@ pub fn keep_cpus_awake() -> Result<CpusKeptAwake, String> {
     Ok(CpusKeptAwake { _device: device })
 }
 
-/// The wake-up latency now in force for every CPU, in microseconds (the
-/// least of all requests held): what reading the device gives.
-pub fn latency_in_force_us() -> Result<i32, String> {
-    let mut bytes = [0u8; 4];
-    File::open(DEVICE)
-        .and_then(|mut f| f.read_exact(&mut bytes))
-        .map_err(|e| format!("{DEVICE}: {e}"))?;
-    Ok(i32::from_ne_bytes(bytes))
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::io::Read;
+
+    /// The wake-up latency now in force for every CPU, in microseconds (the
+    /// least of all requests held): what reading the device gives.
+    fn latency_in_force_us() -> Result<i32, String> {
+        let mut bytes = [0u8; 4];
+        File::open(DEVICE)
+            .and_then(|mut f| f.read_exact(&mut bytes))
+            .map_err(|e| format!("{DEVICE}: {e}"))?;
+        Ok(i32::from_ne_bytes(bytes))
+    }
 
     #[test]
     fn the_request_is_in_force_while_it_lives() {
