@@ -7,6 +7,7 @@
 //! runs this (services/horton-bench/benches/stack.rs).
 
 mod cpu;
+mod goals;
 mod machine;
 mod observe;
 mod peers;
@@ -133,7 +134,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
         RtMode::Both => vec![false, true],
     };
     // Refuse a bad base config before anything runs.
-    horton_config::load(&args.config)?;
+    let base_config = horton_config::load(&args.config)?;
     let mut machine = machine::Machine::at_start();
     eprintln!(
         "horton-bench: {} cores, load {:.2} {:.2} {:.2}, Linux {}; writing {}",
@@ -244,6 +245,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
         }
     }
     machine.finish();
+    let goals = goals::judge(&stack_results, &peer_results);
     let report = report::Report {
         run: run_dir.display().to_string(),
         started_utc,
@@ -258,6 +260,8 @@ fn run(args: &Args) -> anyhow::Result<()> {
         },
         stack: stack_results,
         peers: peer_results,
+        goals,
+        clock_drift_max_ppm: base_config.driver.clock_drift_max_ppm,
         failures,
     };
     let md = report::markdown(&report);

@@ -1,6 +1,7 @@
 //! bench.json (everything measured) and bench.md (the tables), under
 //! `runs/<run>/bench/`.
 
+use crate::goals::{GoalCheck, drift_allowance_us};
 use crate::machine::Machine;
 use crate::peers::PeerResult;
 use crate::stack::StackResult;
@@ -25,6 +26,11 @@ pub struct Report {
     pub settings: Settings,
     pub stack: Vec<StackResult>,
     pub peers: Vec<PeerResult>,
+    /// Issue 10's goals at 100 Hz, each with the bare chain's floor.
+    pub goals: Vec<GoalCheck>,
+    /// The base config's `driver.clock_drift_max_ppm`: the sensor stamp's
+    /// declared drift allowance, which the outside latency holds.
+    pub clock_drift_max_ppm: f64,
     /// Runs that failed, with why: nothing is filled in for them.
     pub failures: Vec<String>,
 }
@@ -173,6 +179,7 @@ pub fn markdown(r: &Report) -> String {
             );
         }
     }
+    goals_section(&mut s, r);
     if !r.failures.is_empty() {
         let _ = writeln!(s, "\nFailed:\n");
         for f in &r.failures {
@@ -180,6 +187,69 @@ pub fn markdown(r: &Report) -> String {
         }
     }
     s
+}
+
+/// The goals table, and the outside latency less the stamp's declared
+/// drift allowance (a constant of the config, not a measurement).
+fn goals_section(s: &mut String, r: &Report) {
+    if r.goals.is_empty() {
+        return;
+    }
+    let _ = writeln!(
+        s,
+        "\nIssue 10's goals at {} Hz, judged on this run; the floor is the bare iceoryx2 chain above, in this benchmark \
+         (its round trip passes the same three wake-ups as the outside latency; its CPU is the three processes' with no work). \
+         A goal below its floor is out of reach on this host for any stack with those three processes in the loop:\n",
+        crate::goals::GOAL_RATE_HZ
+    );
+    let _ = writeln!(
+        s,
+        "| run | goal | target | this run | met | floor (bare iceoryx2 chain) | goal below the floor |"
+    );
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|");
+    let yes_no = |b: bool| if b { "yes" } else { "no" }.to_string();
+    for g in &r.goals {
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {} | {} | {} | {} |",
+            g.run,
+            g.goal.describe(),
+            f1(g.target),
+            opt(g.measured, |v| format!("{v:.2}")),
+            opt(g.met, yes_no),
+            opt(g.floor, |v| format!("{v:.2}")),
+            opt(g.below_floor, yes_no),
+        );
+    }
+    let allowance_us = drift_allowance_us(r.clock_drift_max_ppm);
+    let less: Vec<String> = r
+        .stack
+        .iter()
+        .filter_map(|x| {
+            x.outside.map(|o| {
+                format!(
+                    "{} {} / {} / {}",
+                    x.label,
+                    f1(o.p50_us - allowance_us),
+                    f1(o.p99_us - allowance_us),
+                    f1(o.p999_us - allowance_us)
+                )
+            })
+        })
+        .collect();
+    let _ = writeln!(
+        s,
+        "\nThe outside latency holds the sensor stamp's declared drift allowance: driver.clock_drift_max_ppm {} over the clock map's \
+         0.5-s window dates every frame up to {} us early (crates/horton-driver-core/src/clock_map.rs, point 3; all of it on the \
+         simulator, whose clock does not drift). Outside less that constant, p50 / p99 / p99.9 us: {}.",
+        r.clock_drift_max_ppm,
+        f1(allowance_us),
+        if less.is_empty() {
+            "n/a".to_string()
+        } else {
+            less.join("; ")
+        }
+    );
 }
 
 /// "d / c / s (sum)" of a chain's CPU per role, or "-" if not measured.

@@ -145,6 +145,57 @@ fn a_short_benchmark_measures_every_figure() {
         }
         positive(&p["connect_ms"], &format!("{name} connect time"));
     }
+    // The goals: each judged on this run's own figure, each floor the bare
+    // iceoryx2 chain's of this run.
+    let iceoryx2 = peers
+        .iter()
+        .find(|p| p["transport"] == "iceoryx2")
+        .expect("the iceoryx2 chain ran");
+    let chain_cpu_sum: f64 = ["driver", "controller", "supervisor"]
+        .iter()
+        .map(|role| iceoryx2["cpu_percent"][role].as_f64().unwrap())
+        .sum();
+    let goals = json["goals"].as_array().unwrap();
+    let expected = [
+        (
+            "OutsideP99",
+            &s["outside"]["p99_us"],
+            300.0,
+            iceoryx2["round_trip"]["p99_us"].as_f64(),
+        ),
+        (
+            "OutsideP999",
+            &s["outside"]["p999_us"],
+            1000.0,
+            iceoryx2["round_trip"]["p999_us"].as_f64(),
+        ),
+        (
+            "CpuWithoutSim",
+            &s["cpu_without_sim_percent"],
+            3.0,
+            Some(chain_cpu_sum),
+        ),
+        // The simulator has no counterpart in the chain.
+        ("CpuSim", &s["cpu_percent"]["sim"], 1.0, None),
+    ];
+    assert_eq!(goals.len(), expected.len(), "{goals:?}");
+    for (goal, (name, measured, target, floor)) in goals.iter().zip(expected) {
+        assert_eq!(goal["goal"], name);
+        assert_eq!(goal["run"], "100hz");
+        assert_eq!(goal["target"].as_f64(), Some(target), "{name}: target");
+        assert_eq!(&goal["measured"], measured, "{name}: measured");
+        let m = positive(measured, name);
+        assert_eq!(goal["met"].as_bool(), Some(m <= target), "{name}: met");
+        match floor {
+            Some(f) => {
+                let got = positive(&goal["floor"], &format!("{name} floor"));
+                assert!((got - f).abs() < 1e-9, "{name}: floor {got}, chain {f}");
+                assert_eq!(goal["below_floor"].as_bool(), Some(f > target), "{name}");
+            }
+            None => assert!(goal["floor"].is_null(), "{name}: floor {}", goal["floor"]),
+        }
+    }
+    assert!(md.contains("Issue 10's goals at 100 Hz"), "{md}");
     assert!(json["failures"].as_array().unwrap().is_empty());
     let _ = std::fs::remove_dir_all(&run);
 }
