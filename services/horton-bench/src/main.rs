@@ -159,6 +159,8 @@ fn run(args: &Args) -> anyhow::Result<()> {
                 Ok(peers::ChainRun {
                     record,
                     cpu_percent,
+                    wakeups_per_period,
+                    cpu_us_per_wakeup,
                 }) => {
                     eprintln!(
                         "horton-bench: {} answered first after {:.0} ms; {} round trips, {} lost",
@@ -183,6 +185,8 @@ fn run(args: &Args) -> anyhow::Result<()> {
                         round_trip,
                         lost: record.lost,
                         cpu_percent,
+                        wakeups_per_period,
+                        cpu_us_per_wakeup,
                         connect_ms: Some(record.connect_ms),
                         p50_ratio: None,
                         p99_ratio: None,
@@ -196,6 +200,8 @@ fn run(args: &Args) -> anyhow::Result<()> {
                         round_trip: None,
                         lost: 0,
                         cpu_percent: Default::default(),
+                        wakeups_per_period: Default::default(),
+                        cpu_us_per_wakeup: Default::default(),
                         connect_ms: None,
                         p50_ratio: None,
                         p99_ratio: None,

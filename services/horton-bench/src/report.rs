@@ -149,6 +149,40 @@ pub fn markdown(r: &Report) -> String {
             );
         }
     }
+    if !names.is_empty() {
+        let _ = writeln!(
+            s,
+            "\nWake-ups per loop period (voluntary context switches of every thread, /proc/<pid>/task/*/status) and CPU per wake-up in us, \
+             per process over the same span:\n"
+        );
+        let header: Vec<&str> = names.iter().map(|n| n.as_str()).collect();
+        let _ = writeln!(s, "| run | {} |", header.join(" | "));
+        let _ = writeln!(s, "|---|{}", "---|".repeat(names.len()));
+        for x in &r.stack {
+            let cells: Vec<String> = names
+                .iter()
+                .map(|n| wakeup_cell(&x.wakeups_per_period, &x.cpu_us_per_wakeup, n))
+                .collect();
+            let _ = writeln!(s, "| {} | {} |", x.label, cells.join(" | "));
+        }
+        for p in r.peers.iter().filter(|p| !p.wakeups_per_period.is_empty()) {
+            let cells: Vec<String> = names
+                .iter()
+                .map(|n| match n.as_str() {
+                    "driver" | "controller" | "supervisor" => {
+                        wakeup_cell(&p.wakeups_per_period, &p.cpu_us_per_wakeup, n)
+                    }
+                    _ => String::new(),
+                })
+                .collect();
+            let _ = writeln!(
+                s,
+                "| bare chain, {} (getrusage) | {} |",
+                p.transport.name(),
+                cells.join(" | ")
+            );
+        }
+    }
     if !r.peers.is_empty() {
         let _ = writeln!(
             s,
@@ -250,6 +284,21 @@ fn goals_section(s: &mut String, r: &Report) {
             less.join("; ")
         }
     );
+}
+
+/// "wake-ups per period / us per wake-up" of one process, or "n/a".
+fn wakeup_cell(
+    per_period: &std::collections::BTreeMap<String, f64>,
+    us_per_wakeup: &std::collections::BTreeMap<String, f64>,
+    name: &str,
+) -> String {
+    match per_period.get(name) {
+        Some(n) => format!(
+            "{n:.2} / {}",
+            opt(us_per_wakeup.get(name).copied(), |v| format!("{v:.0}"))
+        ),
+        None => "n/a".into(),
+    }
 }
 
 /// "d / c / s (sum)" of a chain's CPU per role, or "-" if not measured.

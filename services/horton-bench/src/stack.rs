@@ -127,6 +127,10 @@ pub struct StackResult {
     pub unanswered_clean: u64,
     /// Percent of one core, per service and the launcher.
     pub cpu_percent: BTreeMap<String, f64>,
+    /// Per service and the launcher: sleeps (voluntary context switches,
+    /// every thread) per period of the loop, and CPU per sleep in us.
+    pub wakeups_per_period: BTreeMap<String, f64>,
+    pub cpu_us_per_wakeup: BTreeMap<String, f64>,
     pub cpu_total_percent: f64,
     pub cpu_without_sim_percent: f64,
     pub kills: Vec<Kill>,
@@ -369,6 +373,8 @@ pub fn run(spec: &StackSpec) -> anyhow::Result<StackResult> {
         .into_iter()
         .map(|(name, s)| (name, 100.0 * s / measured_s))
         .collect();
+    let periods = measured_s * f64::from(spec.rate_hz);
+    let (wakeups_per_period, cpu_us_per_wakeup) = per_wakeup(&cpu.used_s(), &cpu.sleeps(), periods);
     let cpu_total_percent = cpu_percent.values().sum();
     let cpu_without_sim_percent =
         cpu_total_percent - cpu_percent.get("sim").copied().unwrap_or(0.0);
@@ -417,6 +423,8 @@ pub fn run(spec: &StackSpec) -> anyhow::Result<StackResult> {
         missed_periods_clean: missed_clean,
         unanswered_clean: clean_samples.saturating_sub(outside_ns.len() as u64),
         cpu_percent,
+        wakeups_per_period,
+        cpu_us_per_wakeup,
         cpu_total_percent,
         cpu_without_sim_percent,
         zero_ms: counted(|k| k.zero_ms),
@@ -428,6 +436,25 @@ pub fn run(spec: &StackSpec) -> anyhow::Result<StackResult> {
 
 /// The DriverStats windows fully inside [t0, t1]: latency over the clean
 /// ones, and cycles and missed periods over all and over the clean ones.
+/// Per name: sleeps per period, and CPU us per sleep (left out where it
+/// never slept).
+pub fn per_wakeup(
+    cpu_s: &BTreeMap<String, f64>,
+    sleeps: &BTreeMap<String, f64>,
+    periods: f64,
+) -> (BTreeMap<String, f64>, BTreeMap<String, f64>) {
+    let per_period = sleeps
+        .iter()
+        .map(|(name, n)| (name.clone(), n / periods))
+        .collect();
+    let per_sleep = sleeps
+        .iter()
+        .filter(|(_, n)| **n > 0.0)
+        .filter_map(|(name, n)| Some((name.clone(), cpu_s.get(name)? * 1e6 / n)))
+        .collect();
+    (per_period, per_sleep)
+}
+
 fn inside_latency(
     seen: &Observed,
     t0: u64,

@@ -125,6 +125,26 @@ fn a_short_benchmark_measures_every_figure() {
     for name in ["sim", "driver", "supervisor"] {
         positive(&s["cpu_percent"][name], &format!("cpu of {name}"));
     }
+    // Every process of the loop blocks between events: each is seen waking,
+    // and what a wake-up cost is worked out from its own figures.
+    for name in ["sim", "driver", "supervisor", "controller", "logger"] {
+        let per_period = positive(
+            &s["wakeups_per_period"][name],
+            &format!("wake-ups of {name}"),
+        );
+        let us = positive(
+            &s["cpu_us_per_wakeup"][name],
+            &format!("CPU per wake-up of {name}"),
+        );
+        let cpu = s["cpu_percent"][name].as_f64().unwrap();
+        let periods = s["measured_s"].as_f64().unwrap() * 100.0;
+        let expected_us =
+            cpu / 100.0 * s["measured_s"].as_f64().unwrap() * 1e6 / (per_period * periods);
+        assert!(
+            (us - expected_us).abs() <= 1e-6 * expected_us.max(1.0),
+            "{name}: {us} us per wake-up, its CPU and wake-ups give {expected_us}"
+        );
+    }
     positive(&s["zero_ms"]["median"], "time to zero duty");
     positive(&s["control_again_ms"]["median"], "time to control again");
     let peers = json["peers"].as_array().unwrap();
@@ -144,6 +164,16 @@ fn a_short_benchmark_measures_every_figure() {
             assert!(cpu < 100.0, "{name} {role} peer's CPU = {cpu} % of a core");
         }
         positive(&p["connect_ms"], &format!("{name} connect time"));
+        for role in ["driver", "controller", "supervisor"] {
+            positive(
+                &p["wakeups_per_period"][role],
+                &format!("{name} {role} peer's wake-ups"),
+            );
+            positive(
+                &p["cpu_us_per_wakeup"][role],
+                &format!("{name} {role} peer's CPU per wake-up"),
+            );
+        }
     }
     // The goals: each judged on this run's own figure, each floor the bare
     // iceoryx2 chain's of this run.

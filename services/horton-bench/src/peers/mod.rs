@@ -128,6 +128,8 @@ pub struct ChainRecord {
 pub struct PeerCpu {
     pub cpu_ns: u64,
     pub wall_ns: u64,
+    /// Voluntary context switches, every thread: its wake-ups.
+    pub sleeps: u64,
 }
 
 /// What a chain run measured.
@@ -136,6 +138,9 @@ pub struct ChainRun {
     pub record: ChainRecord,
     /// Per role name: % of one core; a peer that left no figure is missing.
     pub cpu_percent: BTreeMap<String, f64>,
+    /// Per role name: wake-ups per period, and CPU us per wake-up.
+    pub wakeups_per_period: BTreeMap<String, f64>,
+    pub cpu_us_per_wakeup: BTreeMap<String, f64>,
 }
 
 #[derive(Debug, Serialize)]
@@ -146,6 +151,10 @@ pub struct PeerResult {
     /// Per role, % of one core over its counted span (getrusage of every
     /// thread of the peer, user + system, over the span's wall time).
     pub cpu_percent: BTreeMap<String, f64>,
+    /// Per role, wake-ups (voluntary context switches, getrusage) per
+    /// period, and CPU us per wake-up, over the same span.
+    pub wakeups_per_period: BTreeMap<String, f64>,
+    pub cpu_us_per_wakeup: BTreeMap<String, f64>,
     /// From the driver peer's start to the chain's first answer.
     pub connect_ms: Option<f64>,
     /// p50 and p99 over iceoryx2's, in this run.
@@ -162,13 +171,17 @@ pub trait Hop<In, Out> {
     fn recv(&mut self, timeout: Duration) -> anyhow::Result<Option<In>>;
 }
 
-/// This process's CPU time so far, every thread, user + system, in ns.
-fn self_cpu_ns() -> u64 {
+/// This process's CPU time so far (every thread, user + system, in ns)
+/// and its voluntary context switches (every thread).
+fn self_usage() -> (u64, u64) {
     // SAFETY: getrusage fills the struct we own.
     let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
     unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut usage) };
     let ns = |t: libc::timeval| t.tv_sec as u64 * 1_000_000_000 + t.tv_usec as u64 * 1_000;
-    ns(usage.ru_utime) + ns(usage.ru_stime)
+    (
+        ns(usage.ru_utime) + ns(usage.ru_stime),
+        usage.ru_nvcsw.max(0) as u64,
+    )
 }
 
 /// A peer's CPU over a span of wall time, from a start mark to its write.
@@ -176,22 +189,24 @@ fn self_cpu_ns() -> u64 {
 /// background threads then count as what they cost per second.
 #[derive(Default)]
 struct CpuWindow {
-    start: Option<(u64, Instant)>,
+    start: Option<((u64, u64), Instant)>,
 }
 
 impl CpuWindow {
     /// Starts the span (once).
     fn start(&mut self) {
         self.start
-            .get_or_insert_with(|| (self_cpu_ns(), Instant::now()));
+            .get_or_insert_with(|| (self_usage(), Instant::now()));
     }
     fn write(&self, dir: &Path, role: Role) -> anyhow::Result<()> {
-        let Some((cpu_start_ns, wall_start)) = self.start else {
+        let Some(((cpu_start_ns, sleeps_start), wall_start)) = self.start else {
             bail!("the {} peer never started counting", role.name());
         };
+        let (cpu_ns, sleeps) = self_usage();
         let cpu = PeerCpu {
-            cpu_ns: self_cpu_ns().saturating_sub(cpu_start_ns),
+            cpu_ns: cpu_ns.saturating_sub(cpu_start_ns),
             wall_ns: wall_start.elapsed().as_nanos() as u64,
+            sleeps: sleeps.saturating_sub(sleeps_start),
         };
         let path = dir.join(format!("{}.cpu.json", role.name()));
         std::fs::write(&path, serde_json::to_vec(&cpu)?)
@@ -486,6 +501,8 @@ pub fn run_chain(
     // A peer that left no figure (it never saw the stop) is a missing CPU
     // figure, not a failed run: its round trips were measured all the same.
     let mut cpu_percent = BTreeMap::new();
+    let mut wakeups_per_period = BTreeMap::new();
+    let mut cpu_us_per_wakeup = BTreeMap::new();
     for role in Role::ALL {
         let path = dir.join(format!("{}.cpu.json", role.name()));
         let cpu = std::fs::read(&path)
@@ -495,6 +512,14 @@ pub fn run_chain(
             Some(cpu) if cpu.wall_ns > 0 => {
                 let percent = cpu.cpu_ns as f64 / cpu.wall_ns as f64 * 100.0;
                 cpu_percent.insert(role.name().to_string(), percent);
+                let periods = cpu.wall_ns as f64 / (period_us as f64 * 1000.0);
+                wakeups_per_period.insert(role.name().to_string(), cpu.sleeps as f64 / periods);
+                if cpu.sleeps > 0 {
+                    cpu_us_per_wakeup.insert(
+                        role.name().to_string(),
+                        cpu.cpu_ns as f64 / 1000.0 / cpu.sleeps as f64,
+                    );
+                }
             }
             _ => eprintln!(
                 "horton-bench: the {} {} peer left no CPU figure ({})",
@@ -507,6 +532,8 @@ pub fn run_chain(
     Ok(ChainRun {
         record,
         cpu_percent,
+        wakeups_per_period,
+        cpu_us_per_wakeup,
     })
 }
 
