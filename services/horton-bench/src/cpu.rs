@@ -6,14 +6,15 @@
 
 use std::collections::BTreeMap;
 
-/// Clock ticks per second (USER_HZ).
-fn ticks_per_s() -> f64 {
+/// Clock ticks per second (USER_HZ); `None` if the system will not say.
+fn ticks_per_s() -> Option<f64> {
     // SAFETY: sysconf has no preconditions.
     let hz = unsafe { libc::sysconf(libc::_SC_CLK_TCK) };
-    if hz > 0 { hz as f64 } else { 100.0 }
+    (hz > 0).then_some(hz as f64)
 }
 
-/// utime + stime of `pid` in seconds, `None` if it is gone.
+/// utime + stime of `pid` (every thread, the ended ones too) in seconds,
+/// `None` if it is gone.
 pub fn cpu_s(pid: u32) -> Option<f64> {
     let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
     let (_, rest) = stat.rsplit_once(')')?;
@@ -21,7 +22,7 @@ pub fn cpu_s(pid: u32) -> Option<f64> {
     // Fields 14 and 15 (utime, stime); `rest` starts at field 3.
     let utime: u64 = fields.get(14 - 3)?.parse().ok()?;
     let stime: u64 = fields.get(15 - 3)?.parse().ok()?;
-    Some((utime + stime) as f64 / ticks_per_s())
+    Some((utime + stime) as f64 / ticks_per_s()?)
 }
 
 /// `voluntary_ctxt_switches` of one /proc status text.
@@ -32,69 +33,86 @@ fn voluntary_switches(status: &str) -> Option<u64> {
         .and_then(|v| v.trim().parse().ok())
 }
 
-/// Voluntary context switches of every live thread of `pid` (a process's
-/// own status counts its main thread only); `None` if it is gone.
-pub fn sleeps(pid: u32) -> Option<u64> {
+/// Voluntary context switches per live thread of `pid` (a process's own
+/// status counts its main thread only); `None` if it is gone.
+pub fn thread_sleeps(pid: u32) -> Option<BTreeMap<u32, u64>> {
     let tasks = std::fs::read_dir(format!("/proc/{pid}/task")).ok()?;
-    let mut total = 0;
+    let mut sleeps = BTreeMap::new();
     for task in tasks.flatten() {
+        let Some(tid) = task.file_name().to_str().and_then(|t| t.parse().ok()) else {
+            continue;
+        };
         // A thread that ended since the listing has nothing to add.
         if let Ok(status) = std::fs::read_to_string(task.path().join("status")) {
-            total += voluntary_switches(&status)?;
+            sleeps.insert(tid, voluntary_switches(&status)?);
         }
     }
-    Some(total)
+    Some(sleeps)
 }
 
-/// What a process had used at one sight.
-#[derive(Debug, Clone, Copy, Default)]
-struct Usage {
-    cpu_s: f64,
-    sleeps: u64,
+/// One pid's CPU and its threads' sleeps, each at first and at last sight.
+#[derive(Default)]
+struct PidUsage {
+    cpu_s: (f64, f64),
+    sleeps: BTreeMap<u32, (u64, u64)>,
 }
 
-fn usage(pid: u32) -> Option<Usage> {
-    Some(Usage {
-        cpu_s: cpu_s(pid)?,
-        sleeps: sleeps(pid)?,
-    })
-}
-
-/// Per service, per pid: usage at first and at last sight.
+/// Per service, per pid: what it used between first and last sight. Sleeps
+/// count per thread, so a thread that ends loses only what it did after its
+/// last sight, and one born during the span counts from 0.
 #[derive(Default)]
 pub struct CpuTracker {
-    seen: BTreeMap<String, BTreeMap<u32, (Usage, Usage)>>,
+    seen: BTreeMap<String, BTreeMap<u32, PidUsage>>,
 }
 
 impl CpuTracker {
     /// Samples `pid` as `service`. `started_inside`: the pid was born during
     /// the span, so everything it used counts (its first sight counts from 0).
     pub fn sample(&mut self, service: &str, pid: u32, started_inside: bool) {
-        let Some(now) = usage(pid) else { return };
+        let (Some(cpu_now), Some(sleeps_now)) = (cpu_s(pid), thread_sleeps(pid)) else {
+            return;
+        };
         let pids = self.seen.entry(service.to_string()).or_default();
-        pids.entry(pid)
-            .and_modify(|(_, last)| *last = now)
-            .or_insert((
-                if started_inside {
-                    Usage::default()
-                } else {
-                    now
-                },
-                now,
-            ));
+        let first_sight = !pids.contains_key(&pid);
+        let usage = pids.entry(pid).or_default();
+        usage.cpu_s = if first_sight {
+            (if started_inside { 0.0 } else { cpu_now }, cpu_now)
+        } else {
+            (usage.cpu_s.0, cpu_now)
+        };
+        for (tid, now) in sleeps_now {
+            usage
+                .sleeps
+                .entry(tid)
+                .and_modify(|(_, last)| *last = now)
+                // A thread first seen later than its pid was born inside the span.
+                .or_insert((
+                    if first_sight && !started_inside {
+                        now
+                    } else {
+                        0
+                    },
+                    now,
+                ));
+        }
     }
 
     /// CPU seconds each service used over the span.
     pub fn used_s(&self) -> BTreeMap<String, f64> {
-        self.sum(|(a, b)| b.cpu_s - a.cpu_s)
+        self.sum(|u| u.cpu_s.1 - u.cpu_s.0)
     }
 
     /// Sleeps each service made over the span.
     pub fn sleeps(&self) -> BTreeMap<String, f64> {
-        self.sum(|(a, b)| b.sleeps.saturating_sub(a.sleeps) as f64)
+        self.sum(|u| {
+            u.sleeps
+                .values()
+                .map(|(a, b)| b.saturating_sub(*a) as f64)
+                .sum()
+        })
     }
 
-    fn sum(&self, of: impl Fn(&(Usage, Usage)) -> f64) -> BTreeMap<String, f64> {
+    fn sum(&self, of: impl Fn(&PidUsage) -> f64) -> BTreeMap<String, f64> {
         self.seen
             .iter()
             .map(|(name, pids)| (name.clone(), pids.values().map(&of).sum()))
@@ -114,14 +132,33 @@ mod tests {
     }
 
     #[test]
-    fn this_process_is_seen_sleeping() {
+    fn this_process_is_seen_sleeping_in_each_of_its_threads() {
         let pid = std::process::id();
-        let before = sleeps(pid).expect("our own /proc entry");
-        // Each sleep blocks this thread: a voluntary switch apiece.
+        let mut tracker = CpuTracker::default();
+        tracker.sample("test", pid, false);
+        // Each sleep blocks its thread: a voluntary switch apiece, in this
+        // thread and in one that starts and ends between the sightings.
+        let pause = || std::thread::sleep(std::time::Duration::from_millis(1));
         for _ in 0..5 {
-            std::thread::sleep(std::time::Duration::from_millis(1));
+            pause();
         }
-        let after = sleeps(pid).unwrap();
-        assert!(after >= before + 5, "{before} -> {after}");
+        let (to_helper, helper_rx) = std::sync::mpsc::channel::<()>();
+        let (ready_tx, ready) = std::sync::mpsc::channel::<()>();
+        let helper = std::thread::spawn(move || {
+            for _ in 0..7 {
+                pause();
+            }
+            ready_tx.send(()).unwrap();
+            // Stay alive until sampled, so its sleeps are seen.
+            let _ = helper_rx.recv();
+        });
+        ready.recv().unwrap();
+        tracker.sample("test", pid, false);
+        drop(to_helper);
+        helper.join().unwrap();
+        // The helper has ended: its sleeps up to the last sight still count.
+        tracker.sample("test", pid, false);
+        let slept = tracker.sleeps()["test"];
+        assert!(slept >= 12.0, "{slept} sleeps seen, at least 5 + 7 made");
     }
 }

@@ -170,6 +170,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
                         record.lost
                     );
                     let round_trip = stats::Percentiles::of_ns(&record.round_trip_ns);
+                    let to_last_hop = stats::Percentiles::of_ns(&record.to_last_hop_ns);
                     // A run with no figure says why instead of leaving a null.
                     let error = round_trip.is_none().then(|| {
                         format!(
@@ -183,6 +184,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
                     peer_results.push(PeerResult {
                         transport: t,
                         round_trip,
+                        to_last_hop,
                         lost: record.lost,
                         cpu_percent,
                         wakeups_per_period,
@@ -198,6 +200,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
                     peer_results.push(PeerResult {
                         transport: t,
                         round_trip: None,
+                        to_last_hop: None,
                         lost: 0,
                         cpu_percent: Default::default(),
                         wakeups_per_period: Default::default(),
@@ -251,7 +254,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
         }
     }
     machine.finish();
-    let goals = goals::judge(&stack_results, &peer_results);
+    let goals = goals::judge(&stack_results, &peer_results, PEER_PERIOD_US);
     let report = report::Report {
         run: run_dir.display().to_string(),
         started_utc,

@@ -152,8 +152,9 @@ pub fn markdown(r: &Report) -> String {
     if !names.is_empty() {
         let _ = writeln!(
             s,
-            "\nWake-ups per loop period (voluntary context switches of every thread, /proc/<pid>/task/*/status) and CPU per wake-up in us, \
-             per process over the same span:\n"
+            "\nWake-ups per loop period (voluntary context switches of every thread, /proc/<pid>/task/*/status for the stack, getrusage \
+             for the bare chains) and CPU per wake-up in us, per process over the same span. The stack's CPU comes from /proc in \
+             10-ms ticks, so over a short run its CPU per wake-up is coarse (one tick over 4 s of 100 wake-ups a second is 25 us):\n"
         );
         let header: Vec<&str> = names.iter().map(|n| n.as_str()).collect();
         let _ = writeln!(s, "| run | {} |", header.join(" | "));
@@ -193,14 +194,14 @@ pub fn markdown(r: &Report) -> String {
         );
         let _ = writeln!(
             s,
-            "| transport | p50 | p99 | p99.9 | max | lost | p50 / iceoryx2 | p99 / iceoryx2 | CPU % driver / controller / supervisor (sum) |"
+            "| transport | p50 | p99 | p99.9 | max | lost | p50 / iceoryx2 | p99 / iceoryx2 | stamp to the supervisor's answer p50 / p99 / p99.9 | CPU % driver / controller / supervisor (sum) |"
         );
-        let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|");
+        let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|");
         for p in &r.peers {
             let rt = p.round_trip;
             let _ = writeln!(
                 s,
-                "| {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+                "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
                 p.transport.name(),
                 opt(rt, |x| f1(x.p50_us)),
                 opt(rt, |x| f1(x.p99_us)),
@@ -209,6 +210,12 @@ pub fn markdown(r: &Report) -> String {
                 p.lost,
                 opt(p.p50_ratio, |v| format!("{v:.2}")),
                 opt(p.p99_ratio, |v| format!("{v:.2}")),
+                opt(p.to_last_hop, |x| format!(
+                    "{} / {} / {}",
+                    f1(x.p50_us),
+                    f1(x.p99_us),
+                    f1(x.p999_us)
+                )),
                 peer_cpu(&p.cpu_percent),
             );
         }
@@ -231,14 +238,17 @@ fn goals_section(s: &mut String, r: &Report) {
     }
     let _ = writeln!(
         s,
-        "\nIssue 10's goals at {} Hz, judged on this run; the floor is the bare iceoryx2 chain above, in this benchmark \
-         (its round trip passes the same three wake-ups as the outside latency; its CPU is the three processes' with no work). \
-         A goal below its floor is out of reach on this host for any stack with those three processes in the loop:\n",
+        "\nIssue 10's goals at {} Hz, judged on this run. The floor is the bare iceoryx2 chain above, in this benchmark, for runs \
+         without real-time scheduling (the chain has none): for latency its sample's stamp to the supervisor's answer stamp, the \
+         controller's and the supervisor's wake-ups, which the outside latency passes too after the driver's own on the port; for CPU \
+         its three processes' with no work. A goal below its floor is out of reach on this host for any stack with those three \
+         processes in the loop. The stack's CPU is over the whole span, with the supervisor's restarts after the kills; its latency \
+         leaves out 1 s after each kill:\n",
         crate::goals::GOAL_RATE_HZ
     );
     let _ = writeln!(
         s,
-        "| run | goal | target | this run | met | floor (bare iceoryx2 chain) | goal below the floor |"
+        "| run | goal | target | this run | met | floor (bare iceoryx2 chain) | out of reach here (target below the floor) |"
     );
     let _ = writeln!(s, "|---|---|---|---|---|---|---|");
     let yes_no = |b: bool| if b { "yes" } else { "no" }.to_string();
@@ -252,13 +262,14 @@ fn goals_section(s: &mut String, r: &Report) {
             opt(g.measured, |v| format!("{v:.2}")),
             opt(g.met, yes_no),
             opt(g.floor, |v| format!("{v:.2}")),
-            opt(g.below_floor, yes_no),
+            opt(g.out_of_reach, yes_no),
         );
     }
     let allowance_us = drift_allowance_us(r.clock_drift_max_ppm);
     let less: Vec<String> = r
         .stack
         .iter()
+        .filter(|x| x.rate_hz == crate::goals::GOAL_RATE_HZ)
         .filter_map(|x| {
             x.outside.map(|o| {
                 format!(
@@ -274,9 +285,11 @@ fn goals_section(s: &mut String, r: &Report) {
     let _ = writeln!(
         s,
         "\nThe outside latency holds the sensor stamp's declared drift allowance: driver.clock_drift_max_ppm {} over the clock map's \
-         0.5-s window dates every frame up to {} us early (crates/horton-driver-core/src/clock_map.rs, point 3; all of it on the \
-         simulator, whose clock does not drift). Outside less that constant, p50 / p99 / p99.9 us: {}.",
+         {}-s window dates every frame up to {} us early (crates/horton-driver-core/src/clock_map.rs, point 3; on the simulator, \
+         whose clock does not drift, all of it but the gap to the window's least delayed frame). Outside less that constant \
+         (a config value, not a measurement), p50 / p99 / p99.9 us: {}.",
         r.clock_drift_max_ppm,
+        horton_driver_core::clock_map::WINDOW_NS as f64 / 1e9,
         f1(allowance_us),
         if less.is_empty() {
             "n/a".to_string()

@@ -29,7 +29,7 @@ const STATS_WINDOW_NS: u64 = 1_000_000_000;
 /// Bauds the robot's AVR can run from 16 MHz exactly, slowest first.
 const BAUDS: [u32; 6] = [115_200, 250_000, 500_000, 1_000_000, 2_000_000, 4_000_000];
 /// The services whose CPU is measured (the launcher's names) and the launcher.
-const SERVICES: [&str; 6] = [
+pub const SERVICES: [&str; 6] = [
     "sim",
     "driver",
     "supervisor",
@@ -434,11 +434,9 @@ pub fn run(spec: &StackSpec) -> anyhow::Result<StackResult> {
     })
 }
 
-/// The DriverStats windows fully inside [t0, t1]: latency over the clean
-/// ones, and cycles and missed periods over all and over the clean ones.
 /// Per name: sleeps per period, and CPU us per sleep (left out where it
 /// never slept).
-pub fn per_wakeup(
+fn per_wakeup(
     cpu_s: &BTreeMap<String, f64>,
     sleeps: &BTreeMap<String, f64>,
     periods: f64,
@@ -455,6 +453,8 @@ pub fn per_wakeup(
     (per_period, per_sleep)
 }
 
+/// The DriverStats windows fully inside [t0, t1]: latency over the clean
+/// ones, and cycles and missed periods over all and over the clean ones.
 fn inside_latency(
     seen: &Observed,
     t0: u64,

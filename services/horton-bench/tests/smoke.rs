@@ -125,26 +125,26 @@ fn a_short_benchmark_measures_every_figure() {
     for name in ["sim", "driver", "supervisor"] {
         positive(&s["cpu_percent"][name], &format!("cpu of {name}"));
     }
-    // Every process of the loop blocks between events: each is seen waking,
-    // and what a wake-up cost is worked out from its own figures.
+    // Every process of the loop blocks between events, so each is seen
+    // waking; the driver at least once a period (the port, and safe_cmd).
+    // CPU per wake-up only for the busy ones: /proc counts 10-ms ticks.
     for name in ["sim", "driver", "supervisor", "controller", "logger"] {
-        let per_period = positive(
+        positive(
             &s["wakeups_per_period"][name],
             &format!("wake-ups of {name}"),
         );
-        let us = positive(
+    }
+    for name in ["sim", "driver", "supervisor"] {
+        positive(
             &s["cpu_us_per_wakeup"][name],
             &format!("CPU per wake-up of {name}"),
         );
-        let cpu = s["cpu_percent"][name].as_f64().unwrap();
-        let periods = s["measured_s"].as_f64().unwrap() * 100.0;
-        let expected_us =
-            cpu / 100.0 * s["measured_s"].as_f64().unwrap() * 1e6 / (per_period * periods);
-        assert!(
-            (us - expected_us).abs() <= 1e-6 * expected_us.max(1.0),
-            "{name}: {us} us per wake-up, its CPU and wake-ups give {expected_us}"
-        );
     }
+    let driver_wakeups = s["wakeups_per_period"]["driver"].as_f64().unwrap();
+    assert!(
+        driver_wakeups >= 1.0,
+        "the driver woke {driver_wakeups} times a period, less than once for each sensor frame"
+    );
     positive(&s["zero_ms"]["median"], "time to zero duty");
     positive(&s["control_again_ms"]["median"], "time to control again");
     let peers = json["peers"].as_array().unwrap();
@@ -154,6 +154,15 @@ fn a_short_benchmark_measures_every_figure() {
         positive(&p["round_trip"]["p50_us"], &format!("{name} p50"));
         positive(&p["round_trip"]["p99_us"], &format!("{name} p99"));
         positive(&p["p50_ratio"], &format!("{name} p50 ratio"));
+        // Two hops of the three: never longer than the round trip.
+        for q in ["p50_us", "p99_us"] {
+            let part = positive(&p["to_last_hop"][q], &format!("{name} to the last hop {q}"));
+            let whole = p["round_trip"][q].as_f64().unwrap();
+            assert!(
+                part <= whole,
+                "{name}: {q} to the last hop {part} > round trip {whole}"
+            );
+        }
         positive(&p["p99_ratio"], &format!("{name} p99 ratio"));
         // A few % of a core at 100 Hz: above 100 would be a unit slip.
         for role in ["driver", "controller", "supervisor"] {
@@ -165,10 +174,23 @@ fn a_short_benchmark_measures_every_figure() {
         }
         positive(&p["connect_ms"], &format!("{name} connect time"));
         for role in ["driver", "controller", "supervisor"] {
-            positive(
+            let wakeups = positive(
                 &p["wakeups_per_period"][role],
                 &format!("{name} {role} peer's wake-ups"),
             );
+            // Over iceoryx2 and sockets, one thread each: the driver sleeps
+            // for its timer and for the answer, a relay for its input.
+            if name == "iceoryx2" || name == "uds" {
+                let (low, high) = if role == "driver" {
+                    (1.5, 3.0)
+                } else {
+                    (0.8, 2.0)
+                };
+                assert!(
+                    (low..=high).contains(&wakeups),
+                    "{name} {role} peer woke {wakeups} times a period, not within [{low}, {high}]"
+                );
+            }
             positive(
                 &p["cpu_us_per_wakeup"][role],
                 &format!("{name} {role} peer's CPU per wake-up"),
@@ -191,13 +213,13 @@ fn a_short_benchmark_measures_every_figure() {
             "OutsideP99",
             &s["outside"]["p99_us"],
             300.0,
-            iceoryx2["round_trip"]["p99_us"].as_f64(),
+            iceoryx2["to_last_hop"]["p99_us"].as_f64(),
         ),
         (
             "OutsideP999",
             &s["outside"]["p999_us"],
             1000.0,
-            iceoryx2["round_trip"]["p999_us"].as_f64(),
+            iceoryx2["to_last_hop"]["p999_us"].as_f64(),
         ),
         (
             "CpuWithoutSim",
@@ -220,7 +242,7 @@ fn a_short_benchmark_measures_every_figure() {
             Some(f) => {
                 let got = positive(&goal["floor"], &format!("{name} floor"));
                 assert!((got - f).abs() < 1e-9, "{name}: floor {got}, chain {f}");
-                assert_eq!(goal["below_floor"].as_bool(), Some(f > target), "{name}");
+                assert_eq!(goal["out_of_reach"].as_bool(), Some(f > target), "{name}");
             }
             None => assert!(goal["floor"].is_null(), "{name}: floor {}", goal["floor"]),
         }

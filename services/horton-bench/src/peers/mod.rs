@@ -118,6 +118,10 @@ pub struct PeerArgs {
 #[derive(Debug, Serialize, Deserialize)]
 pub struct ChainRecord {
     pub round_trip_ns: Vec<u64>,
+    /// Per answered sample: its stamp to the last hop's answer stamp, the
+    /// two hops (controller and supervisor wake-ups) the stack's outside
+    /// latency also passes.
+    pub to_last_hop_ns: Vec<u64>,
     pub lost: u64,
     /// From the driver's start to the chain's first answer.
     pub connect_ms: f64,
@@ -147,6 +151,8 @@ pub struct ChainRun {
 pub struct PeerResult {
     pub transport: Transport,
     pub round_trip: Option<Percentiles>,
+    /// The sample's stamp to the last hop's answer stamp.
+    pub to_last_hop: Option<Percentiles>,
     pub lost: u64,
     /// Per role, % of one core over its counted span (getrusage of every
     /// thread of the peer, user + system, over the span's wall time).
@@ -265,6 +271,7 @@ pub(crate) fn run_driver(
     let end = warm_end + Duration::from_secs_f64(args.seconds);
     let mut record = ChainRecord {
         round_trip_ns: Vec::new(),
+        to_last_hop_ns: Vec::new(),
         lost: 0,
         connect_ms: (connected - start).as_secs_f64() * 1e3,
     };
@@ -284,7 +291,10 @@ pub(crate) fn run_driver(
         };
         let (sent_at, stamp_ns) = send_sample(hop, wire_seq)?;
         match await_answer(hop, wire_seq, stamp_ns, sent_at + ANSWER_TIMEOUT)? {
-            Some(round_trip_ns) if counted => record.round_trip_ns.push(round_trip_ns),
+            Some(answer) if counted => {
+                record.round_trip_ns.push(answer.round_trip_ns);
+                record.to_last_hop_ns.push(answer.to_last_hop_ns);
+            }
             None if counted => record.lost += 1,
             _ => {}
         }
@@ -324,20 +334,30 @@ fn send_sample(
     Ok((sent_at, sensor.stamp_ns))
 }
 
-/// The round trip of sample `seq` (stamped `stamp_ns`) in ns, or `None` if
-/// its answer did not come by `deadline`; answers to earlier samples are
-/// passed over.
+/// One answered sample's times, ns.
+struct Answered {
+    /// Its stamp to the answer's arrival here.
+    round_trip_ns: u64,
+    /// Its stamp to the answer's own stamp (one host clock, CLOCK_MONOTONIC).
+    to_last_hop_ns: u64,
+}
+
+/// The answer to sample `seq` (stamped `stamp_ns`), or `None` if it did
+/// not come by `deadline`; answers to earlier samples are passed over.
 fn await_answer(
     hop: &mut impl Hop<SafeCommand, SensorSample>,
     seq: u64,
     stamp_ns: u64,
     deadline: Instant,
-) -> anyhow::Result<Option<u64>> {
+) -> anyhow::Result<Option<Answered>> {
     loop {
         let left = deadline.saturating_duration_since(Instant::now());
         match hop.recv(left)? {
             Some(answer) if answer.sensor_seq == seq => {
-                return Ok(Some(monotonic_ns().saturating_sub(stamp_ns)));
+                return Ok(Some(Answered {
+                    round_trip_ns: monotonic_ns().saturating_sub(stamp_ns),
+                    to_last_hop_ns: answer.stamp_ns.saturating_sub(stamp_ns),
+                }));
             }
             Some(_) => continue,
             None => return Ok(None),
