@@ -72,6 +72,18 @@ impl CpuTracker {
         let (Some(cpu_now), Some(sleeps_now)) = (cpu_s(pid), thread_sleeps(pid)) else {
             return;
         };
+        self.record(service, pid, started_inside, cpu_now, sleeps_now);
+    }
+
+    /// One sight of `pid`: its CPU seconds and its live threads' sleeps.
+    fn record(
+        &mut self,
+        service: &str,
+        pid: u32,
+        started_inside: bool,
+        cpu_now: f64,
+        sleeps_now: BTreeMap<u32, u64>,
+    ) {
         let pids = self.seen.entry(service.to_string()).or_default();
         let first_sight = !pids.contains_key(&pid);
         let usage = pids.entry(pid).or_default();
@@ -132,33 +144,46 @@ mod tests {
     }
 
     #[test]
-    fn this_process_is_seen_sleeping_in_each_of_its_threads() {
-        let pid = std::process::id();
-        let mut tracker = CpuTracker::default();
-        tracker.sample("test", pid, false);
-        // Each sleep blocks its thread: a voluntary switch apiece, in this
-        // thread and in one that starts and ends between the sightings.
-        let pause = || std::thread::sleep(std::time::Duration::from_millis(1));
-        for _ in 0..5 {
-            pause();
-        }
-        let (to_helper, helper_rx) = std::sync::mpsc::channel::<()>();
-        let (ready_tx, ready) = std::sync::mpsc::channel::<()>();
+    fn each_thread_counts_from_its_first_sight_and_an_ended_one_keeps_its_count() {
+        let mut t = CpuTracker::default();
+        let sight = |pairs: &[(u32, u64)]| pairs.iter().copied().collect::<BTreeMap<_, _>>();
+        // Threads 1 and 2 alive at the start: they count from here.
+        t.record("s", 10, false, 1.0, sight(&[(1, 100), (2, 50)]));
+        // Thread 2 ends after 5 more sleeps; thread 3 is born and sleeps 4 times.
+        t.record("s", 10, false, 1.5, sight(&[(1, 110), (2, 55), (3, 4)]));
+        t.record("s", 10, false, 2.0, sight(&[(1, 120), (3, 9)]));
+        // 20 + 5 + 9: thread 2's end takes nothing back.
+        assert_eq!(t.sleeps()["s"], 34.0);
+        assert!((t.used_s()["s"] - 1.0).abs() < 1e-12);
+        // A pid born inside the span counts everything from 0.
+        t.record("s", 11, true, 0.25, sight(&[(7, 6)]));
+        assert_eq!(t.sleeps()["s"], 40.0);
+        assert!((t.used_s()["s"] - 1.25).abs() < 1e-12);
+    }
+
+    #[test]
+    fn every_thread_of_this_process_is_read_with_its_own_sleeps() {
+        let (tid_tx, tid_rx) = std::sync::mpsc::channel();
+        let (done_tx, done_rx) = std::sync::mpsc::channel::<()>();
         let helper = std::thread::spawn(move || {
+            // Each sleep blocks this thread: a voluntary switch apiece.
             for _ in 0..7 {
-                pause();
+                std::thread::sleep(std::time::Duration::from_millis(1));
             }
-            ready_tx.send(()).unwrap();
-            // Stay alive until sampled, so its sleeps are seen.
-            let _ = helper_rx.recv();
+            // SAFETY: gettid has no preconditions.
+            tid_tx.send(unsafe { libc::gettid() } as u32).unwrap();
+            let _ = done_rx.recv();
         });
-        ready.recv().unwrap();
-        tracker.sample("test", pid, false);
-        drop(to_helper);
+        let helper_tid = tid_rx.recv().unwrap();
+        let sleeps = thread_sleeps(std::process::id()).expect("our own /proc entry");
+        drop(done_tx);
         helper.join().unwrap();
-        // The helper has ended: its sleeps up to the last sight still count.
-        tracker.sample("test", pid, false);
-        let slept = tracker.sleeps()["test"];
-        assert!(slept >= 12.0, "{slept} sleeps seen, at least 5 + 7 made");
+        let seen = sleeps.get(&helper_tid).copied();
+        assert!(
+            seen.is_some_and(|n| n >= 7),
+            "thread {helper_tid} slept at least 7 times, read {seen:?} among {sleeps:?}"
+        );
+        // The main thread is listed too, not only the threads.
+        assert!(sleeps.contains_key(&std::process::id()), "{sleeps:?}");
     }
 }

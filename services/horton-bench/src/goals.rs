@@ -6,7 +6,7 @@
 //! isolation requires (docs/ARCHITECTURE.md).
 
 use crate::peers::{PeerResult, Role, Transport};
-use crate::stack::{SERVICES, StackResult};
+use crate::stack::StackResult;
 use serde::Serialize;
 
 /// The rate the goals are set at.
@@ -56,12 +56,8 @@ impl Goal {
         match self {
             Goal::OutsideP99 => run.outside.map(|o| o.p99_us),
             Goal::OutsideP999 => run.outside.map(|o| o.p999_us),
-            // Only when every process of the stack was measured.
-            Goal::CpuWithoutSim => SERVICES
-                .iter()
-                .chain(&["launcher"])
-                .all(|name| run.cpu_percent.contains_key(*name))
-                .then_some(run.cpu_without_sim_percent),
+            // Set only when every process of the stack was measured.
+            Goal::CpuWithoutSim => run.cpu_without_sim_percent,
             Goal::CpuSim => run.cpu_percent.get("sim").copied(),
         }
     }
@@ -140,6 +136,7 @@ pub fn drift_allowance_us(clock_drift_max_ppm: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::stack::SERVICES;
     use crate::stats::Percentiles;
     use std::collections::BTreeMap;
 
@@ -171,7 +168,12 @@ mod tests {
         cpu: Vec<(String, f64)>,
     ) -> StackResult {
         let cpu_percent: BTreeMap<String, f64> = cpu.into_iter().collect();
-        let total: f64 = cpu_percent.values().sum();
+        // As the stack's run sums them: only when every process was measured.
+        let all = SERVICES
+            .iter()
+            .chain(&["launcher"])
+            .all(|n| cpu_percent.contains_key(*n));
+        let total = all.then(|| cpu_percent.values().sum::<f64>());
         StackResult {
             label: format!("{rate_hz}hz"),
             rate_hz,
@@ -189,7 +191,7 @@ mod tests {
             missed_periods_clean: 0,
             unanswered_clean: 0,
             cpu_total_percent: total,
-            cpu_without_sim_percent: total - cpu_percent.get("sim").copied().unwrap_or(0.0),
+            cpu_without_sim_percent: total.map(|t| t - cpu_percent["sim"]),
             cpu_percent,
             wakeups_per_period: BTreeMap::new(),
             cpu_us_per_wakeup: BTreeMap::new(),
@@ -293,8 +295,8 @@ mod tests {
     #[test]
     fn only_runs_at_the_goal_rate_are_judged_and_missing_figures_stay_missing() {
         let fast = stack_run(1000, Some(pct(100.0, 200.0)), all_services(&[]));
-        let mut cpu = all_services(&[]);
-        cpu.retain(|(name, _)| name != "logger" && name != "sim");
+        let mut cpu = all_services(&[("sim", 0.8)]);
+        cpu.retain(|(name, _)| name != "logger");
         let slow = stack_run(100, None, cpu);
         let unmeasured_chain = chain(None, &[]);
         let checks = judge(&[fast, slow], &[unmeasured_chain], 10_000);
@@ -302,10 +304,10 @@ mod tests {
         assert!(checks.iter().all(|c| c.run == "100hz"));
         let p99 = check(&checks, Goal::OutsideP99);
         assert_eq!((p99.measured, p99.met, p99.floor), (None, None, None));
-        // A process never measured: no stack total, and no simulator figure.
+        // The logger never measured: no stack total; the simulator's own stands.
         let cpu = check(&checks, Goal::CpuWithoutSim);
         assert_eq!((cpu.measured, cpu.met, cpu.floor), (None, None, None));
-        assert_eq!(check(&checks, Goal::CpuSim).measured, None);
+        assert_eq!(check(&checks, Goal::CpuSim).measured, Some(0.8));
     }
 
     #[test]

@@ -109,8 +109,8 @@ pub fn markdown(r: &Report) -> String {
             x.missed_periods_clean,
             x.missed_periods,
             x.cycles,
-            f1(x.cpu_total_percent),
-            f1(x.cpu_without_sim_percent),
+            opt(x.cpu_total_percent, f1),
+            opt(x.cpu_without_sim_percent, f1),
             x.kills.iter().filter(|k| k.driven_before).count(),
             opt(x.zero_ms.as_ref(), |z| format!(
                 "{}, {}",
@@ -142,10 +142,10 @@ pub fn markdown(r: &Report) -> String {
                 .collect();
             let _ = writeln!(
                 s,
-                "| {} | {} | {:.2} |",
+                "| {} | {} | {} |",
                 x.label,
                 cells.join(" | "),
-                x.cpu_total_percent
+                opt(x.cpu_total_percent, |v| format!("{v:.2}"))
             );
         }
     }
@@ -154,7 +154,8 @@ pub fn markdown(r: &Report) -> String {
             s,
             "\nWake-ups per loop period (voluntary context switches of every thread, /proc/<pid>/task/*/status for the stack, getrusage \
              for the bare chains) and CPU per wake-up in us, per process over the same span. The stack's CPU comes from /proc in \
-             10-ms ticks, so over a short run its CPU per wake-up is coarse (one tick over 4 s of 100 wake-ups a second is 25 us):\n"
+             clock ticks (10 ms at USER_HZ 100), so its CPU per wake-up is within one tick over the run's wake-ups (25 us for 4 s \
+             of 100 wake-ups a second, under 2 us over 60 s):\n"
         );
         let header: Vec<&str> = names.iter().map(|n| n.as_str()).collect();
         let _ = writeln!(s, "| run | {} |", header.join(" | "));

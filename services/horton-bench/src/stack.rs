@@ -131,8 +131,9 @@ pub struct StackResult {
     /// every thread) per period of the loop, and CPU per sleep in us.
     pub wakeups_per_period: BTreeMap<String, f64>,
     pub cpu_us_per_wakeup: BTreeMap<String, f64>,
-    pub cpu_total_percent: f64,
-    pub cpu_without_sim_percent: f64,
+    /// The sums, only when every service and the launcher were measured.
+    pub cpu_total_percent: Option<f64>,
+    pub cpu_without_sim_percent: Option<f64>,
     pub kills: Vec<Kill>,
     pub zero_ms: Option<Spread>,
     pub control_again_ms: Option<Spread>,
@@ -375,9 +376,12 @@ pub fn run(spec: &StackSpec) -> anyhow::Result<StackResult> {
         .collect();
     let periods = measured_s * f64::from(spec.rate_hz);
     let (wakeups_per_period, cpu_us_per_wakeup) = per_wakeup(&cpu.used_s(), &cpu.sleeps(), periods);
-    let cpu_total_percent = cpu_percent.values().sum();
-    let cpu_without_sim_percent =
-        cpu_total_percent - cpu_percent.get("sim").copied().unwrap_or(0.0);
+    let all_measured = SERVICES
+        .iter()
+        .chain(&["launcher"])
+        .all(|name| cpu_percent.contains_key(*name));
+    let cpu_total_percent = all_measured.then(|| cpu_percent.values().sum::<f64>());
+    let cpu_without_sim_percent = cpu_total_percent.map(|t| t - cpu_percent["sim"]);
     let excluded = |t: u64| {
         kill_ns
             .iter()
