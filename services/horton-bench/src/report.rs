@@ -148,8 +148,6 @@ pub fn markdown(r: &Report) -> String {
                 opt(x.cpu_total_percent, |v| format!("{v:.2}"))
             );
         }
-    }
-    if !names.is_empty() {
         let _ = writeln!(
             s,
             "\nWake-ups per loop period (voluntary context switches of every thread, /proc/<pid>/task/*/status for the stack, getrusage \
@@ -157,7 +155,6 @@ pub fn markdown(r: &Report) -> String {
              clock ticks (10 ms at USER_HZ 100), so its CPU per wake-up is within one tick over the run's wake-ups (25 us for 4 s \
              of 100 wake-ups a second, under 2 us over 60 s):\n"
         );
-        let header: Vec<&str> = names.iter().map(|n| n.as_str()).collect();
         let _ = writeln!(s, "| run | {} |", header.join(" | "));
         let _ = writeln!(s, "|---|{}", "---|".repeat(names.len()));
         for x in &r.stack {
