@@ -1,9 +1,10 @@
 //! Issue 10's goals judged on this run, each beside the floor the same run
 //! measured for it: the bare iceoryx2 chain (three processes, the same
 //! samples and event-driven waits, no work, normal scheduling, at the goal
-//! rate). A goal below its floor cannot be met on this host by any stack
-//! that keeps those three processes in the loop, which the design's
-//! isolation requires (docs/ARCHITECTURE.md).
+//! rate). A goal below its floor cannot be met at the host's speed of that
+//! run by any stack that keeps those three processes in the loop, which the
+//! design's isolation requires (docs/ARCHITECTURE.md); a shared host's
+//! speed changes by the hour, so one run's verdict is not the host's.
 
 use crate::peers::{PeerResult, Role, Transport};
 use crate::stack::StackResult;
@@ -94,7 +95,8 @@ pub struct GoalCheck {
     /// the goal rate; none for a run with real-time scheduling (the chain
     /// runs without it, so it is no floor for such a run).
     pub floor: Option<f64>,
-    /// `floor > target`: the goal is out of reach on this host.
+    /// `floor > target`: the goal is out of reach at the host's speed
+    /// during this run.
     pub out_of_reach: Option<bool>,
 }
 

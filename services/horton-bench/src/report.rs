@@ -239,14 +239,14 @@ fn goals_section(s: &mut String, r: &Report) {
         "\nIssue 10's goals at {} Hz, judged on this run. The floor is the bare iceoryx2 chain above, in this benchmark, for runs \
          without real-time scheduling (the chain has none): for latency its sample's stamp to the supervisor's answer stamp, the \
          controller's and the supervisor's wake-ups, which the outside latency passes too after the driver's own on the port; for CPU \
-         its three processes' with no work. A goal below its floor is out of reach on this host for any stack with those three \
-         processes in the loop. The stack's CPU is over the whole span, with the supervisor's restarts after the kills; its latency \
+         its three processes' with no work. A goal below its floor is out of reach at the host's speed during this run for any stack \
+         with those three processes in the loop (the speed of a shared host changes by the hour: judge over several runs). The stack's CPU is over the whole span, with the supervisor's restarts after the kills; its latency \
          leaves out 1 s after each kill:\n",
         crate::goals::GOAL_RATE_HZ
     );
     let _ = writeln!(
         s,
-        "| run | goal | target | this run | met | floor (bare iceoryx2 chain) | out of reach here (target below the floor) |"
+        "| run | goal | target | this run | met | floor (bare iceoryx2 chain) | out of reach in this run (target below the floor) |"
     );
     let _ = writeln!(s, "|---|---|---|---|---|---|---|");
     let yes_no = |b: bool| if b { "yes" } else { "no" }.to_string();
