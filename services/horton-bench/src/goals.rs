@@ -138,7 +138,7 @@ pub fn drift_allowance_us(clock_drift_max_ppm: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::stack::SERVICES;
+    use crate::stack::{SERVICES, cpu_totals};
     use crate::stats::Percentiles;
     use std::collections::BTreeMap;
 
@@ -170,12 +170,7 @@ mod tests {
         cpu: Vec<(String, f64)>,
     ) -> StackResult {
         let cpu_percent: BTreeMap<String, f64> = cpu.into_iter().collect();
-        // As the stack's run sums them: only when every process was measured.
-        let all = SERVICES
-            .iter()
-            .chain(&["launcher"])
-            .all(|n| cpu_percent.contains_key(*n));
-        let total = all.then(|| cpu_percent.values().sum::<f64>());
+        let (total, without_sim) = cpu_totals(&cpu_percent);
         StackResult {
             label: format!("{rate_hz}hz"),
             rate_hz,
@@ -193,7 +188,7 @@ mod tests {
             missed_periods_clean: 0,
             unanswered_clean: 0,
             cpu_total_percent: total,
-            cpu_without_sim_percent: total.map(|t| t - cpu_percent["sim"]),
+            cpu_without_sim_percent: without_sim,
             cpu_percent,
             wakeups_per_period: BTreeMap::new(),
             cpu_us_per_wakeup: BTreeMap::new(),

@@ -167,11 +167,16 @@ pub fn markdown(r: &Report) -> String {
         for p in r.peers.iter().filter(|p| !p.wakeups_per_period.is_empty()) {
             let cells: Vec<String> = names
                 .iter()
-                .map(|n| match n.as_str() {
-                    "driver" | "controller" | "supervisor" => {
+                .map(|n| {
+                    // Only the chain's roles have a figure; the rest stay blank.
+                    if crate::peers::Role::ALL
+                        .iter()
+                        .any(|r| r.name() == n.as_str())
+                    {
                         wakeup_cell(&p.wakeups_per_period, &p.cpu_us_per_wakeup, n)
+                    } else {
+                        String::new()
                     }
-                    _ => String::new(),
                 })
                 .collect();
             let _ = writeln!(

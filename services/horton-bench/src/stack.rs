@@ -369,19 +369,14 @@ pub fn run(spec: &StackSpec) -> anyhow::Result<StackResult> {
         .with_context(|| format!("reading the ground truth in {}", log_dir.display()))?;
 
     let measured_s = (t1 - t0) as f64 / 1e9;
-    let cpu_percent: BTreeMap<String, f64> = cpu
-        .used_s()
-        .into_iter()
-        .map(|(name, s)| (name, 100.0 * s / measured_s))
+    let used_s = cpu.used_s();
+    let cpu_percent: BTreeMap<String, f64> = used_s
+        .iter()
+        .map(|(name, s)| (name.clone(), 100.0 * s / measured_s))
         .collect();
     let periods = measured_s * f64::from(spec.rate_hz);
-    let (wakeups_per_period, cpu_us_per_wakeup) = per_wakeup(&cpu.used_s(), &cpu.sleeps(), periods);
-    let all_measured = SERVICES
-        .iter()
-        .chain(&["launcher"])
-        .all(|name| cpu_percent.contains_key(*name));
-    let cpu_total_percent = all_measured.then(|| cpu_percent.values().sum::<f64>());
-    let cpu_without_sim_percent = cpu_total_percent.map(|t| t - cpu_percent["sim"]);
+    let (wakeups_per_period, cpu_us_per_wakeup) = per_wakeup(&used_s, &cpu.sleeps(), periods);
+    let (cpu_total_percent, cpu_without_sim_percent) = cpu_totals(&cpu_percent);
     let excluded = |t: u64| {
         kill_ns
             .iter()
@@ -436,6 +431,17 @@ pub fn run(spec: &StackSpec) -> anyhow::Result<StackResult> {
         kills,
         log_dir: log_dir.display().to_string(),
     })
+}
+
+/// The whole stack's CPU and the stack's without the simulator, only when
+/// every service and the launcher were measured (a partial sum is no total).
+pub fn cpu_totals(cpu_percent: &BTreeMap<String, f64>) -> (Option<f64>, Option<f64>) {
+    let all_measured = SERVICES
+        .iter()
+        .chain(&["launcher"])
+        .all(|name| cpu_percent.contains_key(*name));
+    let total = all_measured.then(|| cpu_percent.values().sum::<f64>());
+    (total, total.map(|t| t - cpu_percent["sim"]))
 }
 
 /// Per name: sleeps per period, and CPU us per sleep (left out where it

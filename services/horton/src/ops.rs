@@ -157,12 +157,17 @@ fn parent_pid(pid: u32) -> Option<u32> {
 mod tests {
     use super::*;
 
-    #[test]
-    fn a_process_stopped_by_a_signal_reads_as_state_t() {
-        let mut child = std::process::Command::new("sleep")
+    /// A child process that only sleeps, for /proc to be read about.
+    fn sleeping_child() -> std::process::Child {
+        std::process::Command::new("sleep")
             .arg("30")
             .spawn()
-            .unwrap();
+            .unwrap()
+    }
+
+    #[test]
+    fn a_process_stopped_by_a_signal_reads_as_state_t() {
+        let mut child = sleeping_child();
         let pid = child.id();
         assert_ne!(
             process_state(pid),
@@ -186,10 +191,7 @@ mod tests {
 
     #[test]
     fn kill_refuses_a_pid_whose_start_time_differs_from_the_state_file() {
-        let mut child = std::process::Command::new("sleep")
-            .arg("30")
-            .spawn()
-            .unwrap();
+        let mut child = sleeping_child();
         let pid = child.id();
         let me = std::process::id();
         let start = state_file::process_start_time(pid).expect("the child's start time");
