@@ -1,6 +1,7 @@
 //! Fault injection with real signals, part two: a stopped (SIGSTOP) supervisor
 //! and pose controller, a killed driver, robot, logger and launcher, and a
-//! second publisher on `safe_cmd`. Judged from the simulated robot's ground
+//! second publisher on `safe_cmd`, and a segment half made by a killed
+//! process. Judged from the simulated robot's ground
 //! truth, and from the logger's recording where the question is which command
 //! reached the robot. Safety deadlines (how soon the robot is at zero duty)
 //! are asserted strictly; restart and resume times generously, and printed.
@@ -924,4 +925,96 @@ fn a_second_supervisor_is_refused_and_the_stack_runs_on() {
         "safe_cmd's sequence in the log"
     );
     assert_safe(&rows, &scenario, "second supervisor");
+}
+
+/// Removes a file when dropped (if it is still there).
+struct RemoveOnDrop(PathBuf);
+
+impl Drop for RemoveOnDrop {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.0);
+    }
+}
+
+/// A process killed between creating a shared-memory segment and sizing it
+/// leaves the segment empty and write-only; iceoryx2 0.10, cleaning up the
+/// dead node when any later node is created, retries opening it forever.
+/// The segment is made here from a real connection of a real SIGKILLed node
+/// (the kill cannot be timed into the microseconds of the creation); a
+/// launch in another namespace right after must remove it and run.
+#[test]
+fn a_segment_half_made_by_a_killed_process_is_removed_and_the_next_launch_runs() {
+    // Alone on the machine: while the segment is broken, any other node's
+    // creation would wait on it.
+    let _serial = serial();
+    let shm_before = iceoryx_shm_files();
+    let dead_ns = namespace("half_made_dead");
+    let mut node = Standalone(Some(
+        Command::new(bin_dir().join("connected_node"))
+            .env("HORTON_NS", &dead_ns)
+            .env("IOX2_LOG_LEVEL", "Error")
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .expect("start connected_node"),
+    ));
+    let child = node.0.as_mut().unwrap();
+    let mut line = String::new();
+    use std::io::BufRead;
+    std::io::BufReader::new(child.stdout.take().unwrap())
+        .read_line(&mut line)
+        .unwrap();
+    assert_eq!(line.trim(), "connected_node: connected");
+    signal(child.id(), libc::SIGKILL, "connected_node");
+    let status = node.0.take().unwrap().wait().unwrap();
+    use std::os::unix::process::ExitStatusExt;
+    assert_eq!(status.signal(), Some(libc::SIGKILL));
+
+    let left: Vec<String> = iceoryx_shm_files()
+        .difference(&shm_before)
+        .cloned()
+        .collect();
+    let connection = left
+        .iter()
+        .find(|n| n.ends_with(".connection"))
+        .unwrap_or_else(|| panic!("the killed node left no connection segment: {left:?}"));
+    let path = Path::new("/dev/shm").join(connection);
+    // Should the test fail, the broken segment must not hang the tests after it.
+    let _remove_on_failure = RemoveOnDrop(path.clone());
+    // The state the killed creator leaves: size 0, mode 0200.
+    std::fs::OpenOptions::new()
+        .write(true)
+        .open(&path)
+        .unwrap()
+        .set_len(0)
+        .unwrap();
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o200)).unwrap();
+
+    let ns = namespace("half_made_next");
+    let dir = run_dir("half_made_next");
+    let config = write_config(&dir, &ns, |t| t);
+    let t_up = Instant::now();
+    let output = Up::start(&ns, &dir, &config, &["--duration", "2"]).wait(Duration::from_secs(60));
+    let took = t_up.elapsed();
+    println!("half-made segment: the next launch ran for 2 s and exited after {took:?}");
+    assert!(output.status.success(), "{}", describe(&output));
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(
+        stderr.contains(&format!("removed {}", path.display())),
+        "the launcher does not say it removed {}: {}",
+        path.display(),
+        describe(&output)
+    );
+    assert!(!path.exists(), "{} is still there", path.display());
+    // With the segment gone, iceoryx2 cleaned up the dead node's other files.
+    let still: Vec<&String> = left
+        .iter()
+        .filter(|n| Path::new("/dev/shm").join(n).exists())
+        .collect();
+    assert!(
+        still.is_empty(),
+        "the killed node's files left in /dev/shm: {still:?}"
+    );
 }

@@ -5,6 +5,7 @@
 //!
 //! Services never name iceoryx2 types; they call this crate.
 
+pub mod abandoned_segments;
 mod clock;
 pub mod cpu_wakeup;
 mod error;
@@ -58,6 +59,7 @@ pub fn remove_dead_nodes() -> usize {
     let Ok(config) = iceoryx_config() else {
         return 0;
     };
+    remove_abandoned_segments(&config);
     let mut removed = 0;
     let _ = Node::<Service>::list(&config, |state| {
         if let NodeState::<Service>::Dead(view) = state
@@ -70,6 +72,20 @@ pub fn remove_dead_nodes() -> usize {
     removed
 }
 
+/// Removes this user's segments that a killed creator left empty
+/// (`abandoned_segments`), saying on stderr which and why.
+fn remove_abandoned_segments(config: &Config) {
+    let prefix = config.global.prefix.to_string();
+    let uid = run_state::current_uid();
+    for path in abandoned_segments::remove_abandoned_segments(&prefix, uid) {
+        eprintln!(
+            "horton-bus: removed {}: an iceoryx2 segment left empty and write-only by a process \
+             killed while creating it (iceoryx2 would wait for it forever)",
+            path.display()
+        );
+    }
+}
+
 impl Bus {
     /// Joins the bus as `process` (the node name, e.g. `horton-driver`) in `namespace`.
     /// Creating the node also cleans up nodes that died without cleaning up.
@@ -78,6 +94,8 @@ impl Bus {
             BusError::new(format!("invalid node name {process}@{namespace}: {e:?}"))
         })?;
         let config = iceoryx_config()?;
+        // Before the node: creating it cleans up dead nodes, which hangs on such a segment.
+        remove_abandoned_segments(&config);
         let node = NodeBuilder::new()
             .name(&name)
             // Per user: two users' stacks never share iceoryx2's files (iceoryx_config.rs).
