@@ -5,6 +5,7 @@
 //! arrived (see `ControlServer`). The CLI (`horton arm`, `disarm`, `estop`, `swap`) is the client.
 
 use super::state_file;
+use super::wakeup::Waker;
 use serde::{Deserialize, Serialize};
 use std::io::{BufRead, BufReader, Write};
 use std::os::unix::net::{UnixListener, UnixStream};
@@ -81,8 +82,9 @@ const CLIENT_READ_TIMEOUT: Duration = Duration::from_secs(1);
 const ANSWER_TIMEOUT: Duration = Duration::from_secs(12);
 
 impl ControlServer {
-    /// Binds the namespace's socket (a stale one from a killed launcher is replaced).
-    pub fn bind(namespace: &str) -> Result<Self, String> {
+    /// Binds the namespace's socket (a stale one from a killed launcher is
+    /// replaced); `waker` wakes the launcher when a request has arrived.
+    pub fn bind(namespace: &str, waker: Waker) -> Result<Self, String> {
         let path = horton_bus::run_state::create_run_dir(namespace)
             .map_err(|e| e.to_string())?
             .join("control.sock");
@@ -90,15 +92,17 @@ impl ControlServer {
         let listener = UnixListener::bind(&path)
             .map_err(|e| format!("cannot listen on {}: {e}", path.display()))?;
         let (tx, requests) = mpsc::channel();
+        let waker = std::sync::Arc::new(waker);
         std::thread::Builder::new()
             .name("control-accept".into())
             .spawn(move || {
                 for stream in listener.incoming() {
                     let Ok(stream) = stream else { continue };
                     let tx = tx.clone();
+                    let waker = waker.clone();
                     let _ = std::thread::Builder::new()
                         .name("control-client".into())
-                        .spawn(move || serve_one(stream, &tx));
+                        .spawn(move || serve_one(stream, &tx, &waker));
                 }
             })
             .map_err(|e| format!("cannot start the control thread: {e}"))?;
@@ -111,7 +115,11 @@ impl ControlServer {
     }
 }
 
-fn serve_one(stream: UnixStream, requests: &mpsc::Sender<Pending>) -> std::io::Result<()> {
+fn serve_one(
+    stream: UnixStream,
+    requests: &mpsc::Sender<Pending>,
+    waker: &Waker,
+) -> std::io::Result<()> {
     stream.set_read_timeout(Some(CLIENT_READ_TIMEOUT))?;
     let mut line = String::new();
     BufReader::new(&stream).read_line(&mut line)?;
@@ -121,6 +129,7 @@ fn serve_one(stream: UnixStream, requests: &mpsc::Sender<Pending>) -> std::io::R
             if requests.send(Pending { request, reply_to }).is_err() {
                 return Ok(()); // the launcher is going away
             }
+            waker.wake();
             answer
                 .recv_timeout(ANSWER_TIMEOUT)
                 .unwrap_or_else(|_| Reply::err("the launcher did not answer in time"))
@@ -166,6 +175,7 @@ pub fn send(namespace: &str, request: &Request) -> Result<Reply, String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::up::wakeup::Wakeup;
 
     #[test]
     fn requests_round_trip_as_json_lines() {
@@ -191,7 +201,8 @@ mod tests {
     #[test]
     fn a_silent_client_does_not_hold_up_the_next_one() {
         let ns = format!("control_slow_{}", std::process::id());
-        let server = ControlServer::bind(&ns).unwrap();
+        let wakeup = Wakeup::new().unwrap();
+        let server = ControlServer::bind(&ns, wakeup.waker().unwrap()).unwrap();
         // Connects and never sends a line.
         let _silent = UnixStream::connect(socket_path(&ns).unwrap()).unwrap();
         let client = std::thread::spawn({
@@ -217,20 +228,34 @@ mod tests {
     }
 
     #[test]
-    fn a_server_answers_a_client() {
+    fn a_server_answers_a_client_and_wakes_the_launcher_once_the_request_is_queued() {
         let ns = format!("control_test_{}", std::process::id());
-        let server = ControlServer::bind(&ns).unwrap();
+        let wakeup = Wakeup::new().unwrap();
+        let server = ControlServer::bind(&ns, wakeup.waker().unwrap()).unwrap();
         let client = std::thread::spawn({
             let ns = ns.clone();
             move || send(&ns, &Request::Estop)
         });
+        // Sleeps as the launcher does: on the wake-up, not polling the queue.
         let deadline = std::time::Instant::now() + Duration::from_secs(5);
         let pending = loop {
+            let mut poll = libc::pollfd {
+                fd: wakeup.raw_fd(),
+                events: libc::POLLIN,
+                revents: 0,
+            };
+            // SAFETY: one valid pollfd.
+            assert_eq!(
+                unsafe { libc::poll(&mut poll, 1, 5000) },
+                1,
+                "no wake-up came"
+            );
+            wakeup.drain();
+            // A child of another test may have woken it (SIGCHLD): look again.
             if let Some(p) = server.try_next() {
                 break p;
             }
             assert!(std::time::Instant::now() < deadline, "no request arrived");
-            std::thread::sleep(Duration::from_millis(5));
         };
         assert_eq!(pending.request, Request::Estop);
         pending.answer(Reply::ok("stopped"));

@@ -43,6 +43,14 @@ pub const BACKOFF_RESET_AFTER: Duration = Duration::from_secs(10);
 /// config) fails the swap with its exit, not hidden in controller.log.
 pub const SWAP_SETTLE: Duration = Duration::from_secs(1);
 
+/// The launcher's tick while the stack changes ([`Stack::tick_interval`]).
+pub const TICK_BUSY: Duration = Duration::from_millis(20);
+/// The launcher's tick while nothing changes: exits and control requests
+/// wake it at once, timers at their time, so this paces only `arm_state`.
+pub const TICK_IDLE: Duration = Duration::from_millis(100);
+/// How long after a service starts the launcher keeps ticking busy.
+pub const BUSY_AFTER_START: Duration = Duration::from_secs(1);
+
 /// What to run for a service.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ServiceSpec {
@@ -640,6 +648,37 @@ impl Stack {
         self.swap.is_some() || self.swap_settling.is_some()
     }
 
+    /// The earliest time at which [`tick`](Self::tick) has something to do
+    /// on its own (a restart whose backoff ends, a SIGKILL whose grace ends,
+    /// a swap that settles); `None` when only an event (an exit, a request)
+    /// can change anything. The launcher sleeps no longer than this.
+    pub fn next_due(&self) -> Option<Duration> {
+        let timers = self.services.iter().filter_map(|s| match s.state {
+            State::Stopping => s.kill_at,
+            State::Backoff if self.shutdown.is_none() => s.next_start,
+            _ => None,
+        });
+        timers
+            .chain(self.swap_settling.as_ref().map(|w| w.until))
+            .min()
+    }
+
+    /// How often the launcher ticks (publishing `arm_state`) at `now`:
+    /// [`TICK_BUSY`] while the stack changes (a stop or a swap under way, a
+    /// service restarting or started within [`BUSY_AFTER_START`], so that
+    /// a new supervisor hears the arm state at once), else [`TICK_IDLE`].
+    pub fn tick_interval(&self, now: Duration) -> Duration {
+        let changing = self.shutdown.is_some()
+            || self.swap_under_way()
+            || self.services.iter().any(|s| {
+                s.state == State::Backoff
+                    || s.state == State::Stopping
+                    || (s.state == State::Running
+                        && now.saturating_sub(s.started_at) < BUSY_AFTER_START)
+            });
+        if changing { TICK_BUSY } else { TICK_IDLE }
+    }
+
     /// Names of the services that are running.
     pub fn running(&self) -> Vec<&'static str> {
         self.services
@@ -795,6 +834,52 @@ mod tests {
             t += ms(1);
         }
         delays
+    }
+
+    #[test]
+    fn rule_the_launcher_sleeps_until_the_next_restart_or_sigkill_and_no_longer() {
+        let (mut s, mut sp) = stack();
+        assert_eq!(s.next_due(), None, "a steady stack waits only on events");
+        exit(&mut s, &mut sp, "logger", Exit::Code(1), ms(2000));
+        assert_eq!(s.next_due(), Some(ms(2050)), "the logger's 50-ms backoff");
+        // Ticking at that time, not before, restarts it.
+        s.tick(ms(2049), &mut sp);
+        assert_eq!(state(&s, "logger"), State::Backoff);
+        s.tick(ms(2050), &mut sp);
+        assert_eq!(state(&s, "logger"), State::Running);
+        assert_eq!(s.next_due(), None);
+        s.stop_all(ms(3000), horton_exit::OK, &mut sp);
+        assert_eq!(
+            s.next_due(),
+            Some(ms(3000) + STOP_GRACE),
+            "the first service stopping gets SIGKILL at its grace"
+        );
+    }
+
+    #[test]
+    fn rule_the_launcher_ticks_fast_while_the_stack_changes_and_slowly_when_steady() {
+        let (mut s, mut sp) = stack();
+        assert_eq!(s.tick_interval(ms(500)), TICK_BUSY, "just started");
+        assert_eq!(s.tick_interval(BUSY_AFTER_START), TICK_IDLE);
+        exit(
+            &mut s,
+            &mut sp,
+            "supervisor",
+            Exit::Signal(SIGKILL),
+            ms(5000),
+        );
+        assert_eq!(s.tick_interval(ms(5001)), TICK_BUSY, "restarting");
+        run(&mut s, &mut sp, ms(5001), ms(5100));
+        assert_eq!(state(&s, "supervisor"), State::Running);
+        let restarted = ms(5050);
+        assert_eq!(
+            s.tick_interval(restarted + ms(999)),
+            TICK_BUSY,
+            "just restarted"
+        );
+        assert_eq!(s.tick_interval(restarted + BUSY_AFTER_START), TICK_IDLE);
+        s.stop_all(ms(9000), horton_exit::OK, &mut sp);
+        assert_eq!(s.tick_interval(ms(9001)), TICK_BUSY, "stopping");
     }
 
     #[test]

@@ -8,6 +8,7 @@ pub mod machine;
 pub mod state_file;
 pub mod status;
 pub mod supervisor_pid;
+pub mod wakeup;
 
 use crate::build_siblings::{bin_dir, ensure_built};
 use child::{ChildEnv, Children};
@@ -348,7 +349,19 @@ pub fn run(args: UpArgs) -> u8 {
         }
     };
     let mut arm = ArmState::default();
-    let control = match ControlServer::bind(&namespace) {
+    // Before any child starts, so that no exit goes unheard.
+    let wakeup = match wakeup::Wakeup::new() {
+        Ok(w) => w,
+        Err(e) => {
+            eprintln!("horton: cannot set up the launcher's wake-ups: {e}");
+            return SERVICE_FAILED;
+        }
+    };
+    let control = match wakeup
+        .waker()
+        .map_err(|e| e.to_string())
+        .and_then(|waker| ControlServer::bind(&namespace, waker))
+    {
         Ok(c) => c,
         Err(e) => {
             eprintln!("horton: {e}");
@@ -401,6 +414,7 @@ pub fn run(args: UpArgs) -> u8 {
     stack.start_all(clock(), &mut children);
     print_notes(&mut stack);
 
+    let wake_fd = horton_bus::WakeFd::new(wakeup.raw_fd());
     let waiter = match Waiter::new() {
         Ok(w) => Some(w),
         Err(e) => {
@@ -408,6 +422,22 @@ pub fn run(args: UpArgs) -> u8 {
             stack.stop_all(clock(), SERVICE_FAILED, &mut children);
             None
         }
+    };
+    let _wakes = match (&waiter, &wake_fd) {
+        (Some(w), Ok(fd)) => match w.attach_fd(fd) {
+            Ok(a) => Some(a),
+            Err(e) => {
+                eprintln!("horton: {e}");
+                stack.stop_all(clock(), SERVICE_FAILED, &mut children);
+                None
+            }
+        },
+        (_, Err(e)) => {
+            eprintln!("horton: {e}");
+            stack.stop_all(clock(), SERVICE_FAILED, &mut children);
+            None
+        }
+        _ => None,
     };
     // In lockstep --duration is simulated time: the clock says when it is over.
     let end = args
@@ -431,12 +461,29 @@ pub fn run(args: UpArgs) -> u8 {
     } else {
         STATUS_DRAIN_EVERY
     };
-    let tick = Duration::from_millis(20);
+    let mut arm_notified_at = start;
     // One tick: take inputs, feed the machine, carry out what it decided,
-    // publish. Nothing in it waits on a client or a child.
+    // publish. Nothing in it waits on a client or a child. A child's exit
+    // or a request ends the sleep at once (wakeup.rs); so does the
+    // machine's next timer, the next status line and the end of the run.
     let exit_code = loop {
         let now = Instant::now();
-        let timeout = end.map_or(tick, |e| e.saturating_duration_since(now).min(tick));
+        let tick = if lockstep.is_some() {
+            machine::TICK_BUSY
+        } else {
+            stack.tick_interval(clock())
+        };
+        let mut until = now + tick;
+        if let Some(due) = stack.next_due() {
+            until = until.min(start + due);
+        }
+        if lockstep.is_none() {
+            until = until.min(next_line);
+        }
+        if let Some(e) = end {
+            until = until.min(e);
+        }
+        let timeout = whole_ms_up(until.saturating_duration_since(now));
         match (&waiter, stack.stopping()) {
             (Some(w), false) => match w.wait(timeout) {
                 Ok(Wake::Stop) => {
@@ -458,6 +505,7 @@ pub fn run(args: UpArgs) -> u8 {
             status_inputs.drain_into(&mut status);
             next_status_drain = Instant::now() + status_drain_every;
         }
+        wakeup.drain();
         while let Some(pending) = control.try_next() {
             match stack.request(pending.request.clone(), clock(), &mut children) {
                 Answer::Now(reply) => pending.answer(reply),
@@ -470,16 +518,19 @@ pub fn run(args: UpArgs) -> u8 {
         // A change wakes the supervisor at once; otherwise it reads the
         // newest state at its next wake-up (every period while the robot
         // streams, else its own 100-ms timeout), so the heartbeat wakes the
-        // listeners only every 5th tick, for one that waits on nothing else.
+        // listeners only every ARM_WAKE_EVERY, for one that waits on nothing else.
         let arm_word_now = (arm.armed, arm.estop);
-        let sent =
-            if arm_notified != Some(arm_word_now) || arm.seq.is_multiple_of(ARM_WAKE_EVERY_TICKS) {
-                arm_pub
-                    .send(arm)
-                    .map(|()| arm_notified = Some(arm_word_now))
-            } else {
-                arm_pub.send_quietly(arm)
-            };
+        let wall = Instant::now();
+        let sent = if arm_notified != Some(arm_word_now)
+            || wall.duration_since(arm_notified_at) >= ARM_WAKE_EVERY
+        {
+            arm_pub.send(arm).map(|()| {
+                arm_notified = Some(arm_word_now);
+                arm_notified_at = wall;
+            })
+        } else {
+            arm_pub.send_quietly(arm)
+        };
         if let Err(e) = sent {
             eprintln!("horton: {e}");
         }
@@ -568,8 +619,16 @@ fn cpus_kept_awake() -> Option<horton_bus::cpu_wakeup::CpusKeptAwake> {
     }
 }
 
-/// Every how many ticks an unchanged arm_state wakes its listeners.
-const ARM_WAKE_EVERY_TICKS: u64 = 5;
+/// How often an unchanged arm_state wakes its listeners. A little under
+/// the idle tick, so that every idle tick wakes them.
+const ARM_WAKE_EVERY: Duration = Duration::from_millis(95);
+
+/// `d` rounded up to whole milliseconds: a timer that wakes the loop a
+/// fraction of a millisecond early (epoll counts in milliseconds) would
+/// find nothing due and sleep again for the rest.
+fn whole_ms_up(d: Duration) -> Duration {
+    Duration::from_millis(d.as_nanos().div_ceil(1_000_000) as u64)
+}
 /// How often the launcher takes what its status subscribers queued: a
 /// quarter of their buffer at 1 kHz.
 const STATUS_DRAIN_EVERY: Duration = Duration::from_millis(250);
