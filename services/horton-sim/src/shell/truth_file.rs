@@ -1,5 +1,5 @@
 //! Appending the ground truth to `<log-dir>/sim_truth.csv`: the header once,
-//! a newline first after a torn row, then rows in chunks of ~50 ms.
+//! a newline first after a torn row, then rows in chunks of ~200 ms.
 //!
 //! A writer thread formats and writes: on this kind of machine a write of a
 //! few KiB to the page cache now and then blocks for tens of milliseconds,
@@ -18,9 +18,12 @@ use std::thread::JoinHandle;
 
 use horton_sim::truth::{self, AppendStart, TruthRow};
 
-const CHUNK_EVERY_NS: u64 = 50_000_000;
-/// Rows a chunk usually holds (50 ms at 1 kHz), to size its buffers.
-const CHUNK_ROWS: usize = 64;
+/// Each chunk wakes the writer thread once: every 50 ms was 0.2 of the
+/// simulator's 2.2 wake-ups a period at 100 Hz. A reader of the live file
+/// (a test waiting for the truth past an instant) sees rows this much later.
+const CHUNK_EVERY_NS: u64 = 200_000_000;
+/// Rows a chunk usually holds (200 ms at 1 kHz), to size its buffers.
+const CHUNK_ROWS: usize = 256;
 
 pub struct TruthFile {
     path: PathBuf,
@@ -97,7 +100,7 @@ impl TruthFile {
         self.rows += rows.len() as u64;
     }
 
-    /// Hands the rows so far to the writer every ~50 ms. `Err` when the
+    /// Hands the rows so far to the writer every ~200 ms. `Err` when the
     /// writer has failed (the error it failed with).
     pub fn flush_if_due(&mut self, now_ns: u64) -> io::Result<()> {
         if now_ns.saturating_sub(self.last_send_ns) < CHUNK_EVERY_NS {
