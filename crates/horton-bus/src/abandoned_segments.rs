@@ -8,8 +8,12 @@
 //! creates a node, iceoryx2 cleans up the dead node's ports and opens that
 //! segment; a size of 0 makes it retry the open with no timeout, forever
 //! (a segment killed after the `ftruncate` is handled: iceoryx2 gives up on
-//! it and removes it). Seen in CI on 2026-12-25 after a memory-reclaim
-//! stall: every `horton up` afterwards hung at start-up, in any namespace.
+//! it and removes it). Only root opens a write-only file, so only root
+//! hangs; anyone else's open fails at once and iceoryx2 removes the file.
+//! Seen in CI (root) on 2026-12-25 after a memory-reclaim stall: every
+//! `horton up` afterwards hung at start-up, in any namespace. iceoryx2 runs
+//! that cleanup when a node is created or dropped and when a service is
+//! opened; `Bus` sweeps before each.
 //!
 //! A live creator holds the empty state for microseconds, so a segment that
 //! stays empty and write-only for [`ABANDONED_AFTER`] is taken as abandoned

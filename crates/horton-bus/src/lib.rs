@@ -73,16 +73,30 @@ pub fn remove_dead_nodes() -> usize {
 }
 
 /// Removes this user's segments that a killed creator left empty
-/// (`abandoned_segments`), saying on stderr which and why.
+/// (`abandoned_segments`), saying on stderr which and why. Only root's
+/// cleanup hangs on them (anyone else fails to open a write-only file at
+/// once, and iceoryx2 then removes it), so only root sweeps.
 fn remove_abandoned_segments(config: &Config) {
-    let prefix = config.global.prefix.to_string();
     let uid = run_state::current_uid();
+    if uid != 0 {
+        return;
+    }
+    let prefix = config.global.prefix.to_string();
     for path in abandoned_segments::remove_abandoned_segments(&prefix, uid) {
         eprintln!(
             "horton-bus: removed {}: an iceoryx2 segment left empty and write-only by a process \
              killed while creating it (iceoryx2 would wait for it forever)",
             path.display()
         );
+    }
+}
+
+impl Drop for Bus {
+    /// Before the node goes: dropping it cleans up dead nodes too.
+    fn drop(&mut self) {
+        if let Ok(config) = iceoryx_config() {
+            remove_abandoned_segments(&config);
+        }
     }
 }
 
@@ -116,6 +130,10 @@ impl Bus {
 
     /// Opens (or creates, with the stack's settings) the topic carrying `T`.
     pub fn topic<T: TopicSample>(&self) -> Result<TopicHandle<T>, BusError> {
+        // Opening a service cleans up dead nodes too.
+        if let Ok(config) = iceoryx_config() {
+            remove_abandoned_segments(&config);
+        }
         TopicHandle::open_or_create(&self.node, &self.namespace)
     }
 

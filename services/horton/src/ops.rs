@@ -119,7 +119,8 @@ pub fn kill(ns: &str, service: &str, signal: &str) -> Result<(), String> {
 }
 
 /// The pid in the state file may be stale (the service exited or restarted
-/// since the last write: a change is written in its 20-ms tick, a failed
+/// since the last write: a change is written when the launcher next wakes,
+/// at once for an exit, within its tick for anything else; a failed
 /// write is tried again a second later) and the kernel may have given it
 /// to another process: only signal it while it is the launcher's child that
 /// started when the state file says.

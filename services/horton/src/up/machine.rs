@@ -848,12 +848,40 @@ mod tests {
         s.tick(ms(2050), &mut sp);
         assert_eq!(state(&s, "logger"), State::Running);
         assert_eq!(s.next_due(), None);
+        // Two timers: the earlier one, whichever order they came in.
+        exit(&mut s, &mut sp, "trajectory", Exit::Code(1), ms(2500));
+        exit(&mut s, &mut sp, "logger", Exit::Code(1), ms(2510));
+        assert_eq!(s.next_due(), Some(ms(2550)), "the trajectory's 50 ms");
+        s.tick(ms(2550), &mut sp);
+        // The logger's backoff has doubled: 100 ms after its exit.
+        assert_eq!(s.next_due(), Some(ms(2610)));
+        // A stop: restarts are not due any more, only the SIGKILL.
+        exit(&mut s, &mut sp, "trajectory", Exit::Code(1), ms(2600));
         s.stop_all(ms(3000), horton_exit::OK, &mut sp);
         assert_eq!(
             s.next_due(),
             Some(ms(3000) + STOP_GRACE),
-            "the first service stopping gets SIGKILL at its grace"
+            "the first service stopping gets SIGKILL at its grace, no restart is due"
         );
+    }
+
+    #[test]
+    fn rule_a_swap_is_due_when_its_controller_has_settled() {
+        let (mut s, mut sp) = stack();
+        s.request(swap_request(), ms(2000), &mut sp);
+        assert_eq!(
+            s.next_due(),
+            Some(ms(2000) + STOP_GRACE),
+            "the old one's SIGKILL"
+        );
+        assert_eq!(s.tick_interval(ms(2001)), TICK_BUSY, "a swap under way");
+        exit(&mut s, &mut sp, "controller", Exit::Code(0), ms(2100));
+        assert_eq!(state(&s, "controller"), State::Running, "the new one");
+        assert_eq!(s.next_due(), Some(ms(2100) + SWAP_SETTLE));
+        s.tick(ms(2100) + SWAP_SETTLE, &mut sp);
+        assert!(s.take_swap_reply().is_some_and(|r| r.ok));
+        assert_eq!(s.next_due(), None);
+        assert_eq!(s.tick_interval(ms(2100) + SWAP_SETTLE), TICK_IDLE);
     }
 
     #[test]

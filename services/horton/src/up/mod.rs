@@ -473,7 +473,9 @@ pub fn run(args: UpArgs) -> u8 {
         } else {
             stack.tick_interval(clock())
         };
-        let mut until = now + tick;
+        // Another wake-up (a status line, a request, an exit) must not push
+        // the next arm_state heartbeat out.
+        let mut until = (now + tick).min(arm_notified_at + machine::TICK_IDLE);
         if let Some(due) = stack.next_due() {
             until = until.min(start + due);
         }
