@@ -526,10 +526,12 @@ pub fn run(args: UpArgs) -> u8 {
         let sent = if arm_notified != Some(arm_word_now)
             || wall.duration_since(arm_notified_at) >= ARM_WAKE_EVERY
         {
-            arm_pub.send(arm).map(|()| {
-                arm_notified = Some(arm_word_now);
-                arm_notified_at = wall;
-            })
+            // Tried, even if it fails: the sleep is capped from this instant,
+            // and a send that keeps failing must not spin the loop.
+            arm_notified_at = wall;
+            arm_pub
+                .send(arm)
+                .map(|()| arm_notified = Some(arm_word_now))
         } else {
             arm_pub.send_quietly(arm)
         };
@@ -631,6 +633,7 @@ const ARM_WAKE_EVERY: Duration = Duration::from_millis(95);
 fn whole_ms_up(d: Duration) -> Duration {
     Duration::from_millis(d.as_nanos().div_ceil(1_000_000) as u64)
 }
+
 /// How often the launcher takes what its status subscribers queued: a
 /// quarter of their buffer at 1 kHz.
 const STATUS_DRAIN_EVERY: Duration = Duration::from_millis(250);

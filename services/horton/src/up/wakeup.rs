@@ -12,7 +12,7 @@ use std::os::unix::net::UnixStream;
 pub struct Wakeup {
     read: UnixStream,
     write: UnixStream,
-    _sigchld: signal_hook::SigId,
+    sigchld: signal_hook::SigId,
 }
 
 /// A write end, for a thread that has news for the main loop.
@@ -29,7 +29,7 @@ impl Wakeup {
         Ok(Self {
             read,
             write,
-            _sigchld: sigchld,
+            sigchld,
         })
     }
 
@@ -46,6 +46,13 @@ impl Wakeup {
     pub fn drain(&self) {
         let mut buf = [0u8; 64];
         while matches!((&self.read).read(&mut buf), Ok(n) if n > 0) {}
+    }
+}
+
+impl Drop for Wakeup {
+    /// SIGCHLD stops writing here (signal-hook keeps the write end it was given until then).
+    fn drop(&mut self) {
+        signal_hook::low_level::unregister(self.sigchld);
     }
 }
 
