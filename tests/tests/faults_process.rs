@@ -979,7 +979,8 @@ fn a_segment_half_made_by_a_killed_process_is_removed_and_the_next_launch_runs()
         .iter()
         .find(|n| n.ends_with(".connection"))
         .unwrap_or_else(|| panic!("the killed node left no connection segment: {left:?}"));
-    let path = Path::new("/dev/shm").join(connection);
+    let shm_dir = Path::new(horton_bus::abandoned_segments::SHM_DIR);
+    let path = shm_dir.join(connection);
     // Should the test fail, the broken segment must not hang the tests after it.
     let _remove_on_failure = RemoveOnDrop(path.clone());
     // The state the killed creator leaves: size 0, mode 0200.
@@ -1009,10 +1010,7 @@ fn a_segment_half_made_by_a_killed_process_is_removed_and_the_next_launch_runs()
     );
     assert!(!path.exists(), "{} is still there", path.display());
     // With the segment gone, iceoryx2 cleaned up the dead node's other files.
-    let still: Vec<&String> = left
-        .iter()
-        .filter(|n| Path::new("/dev/shm").join(n).exists())
-        .collect();
+    let still: Vec<&String> = left.iter().filter(|n| shm_dir.join(n).exists()).collect();
     assert!(
         still.is_empty(),
         "the killed node's files left in /dev/shm: {still:?}"

@@ -59,7 +59,7 @@ pub fn remove_dead_nodes() -> usize {
     let Ok(config) = iceoryx_config() else {
         return 0;
     };
-    remove_abandoned_segments(&config);
+    remove_abandoned_segments();
     let mut removed = 0;
     let _ = Node::<Service>::list(&config, |state| {
         if let NodeState::<Service>::Dead(view) = state
@@ -76,12 +76,14 @@ pub fn remove_dead_nodes() -> usize {
 /// (`abandoned_segments`), saying on stderr which and why. Only root's
 /// cleanup hangs on them (anyone else fails to open a write-only file at
 /// once, and iceoryx2 then removes it), so only root sweeps.
-fn remove_abandoned_segments(config: &Config) {
+fn remove_abandoned_segments() {
     let uid = run_state::current_uid();
     if uid != 0 {
         return;
     }
-    let prefix = config.global.prefix.to_string();
+    let Ok(prefix) = iceoryx_prefix() else {
+        return;
+    };
     for path in abandoned_segments::remove_abandoned_segments(&prefix, uid) {
         eprintln!(
             "horton-bus: removed {}: an iceoryx2 segment left empty and write-only by a process \
@@ -94,9 +96,7 @@ fn remove_abandoned_segments(config: &Config) {
 impl Drop for Bus {
     /// Before the node goes: dropping it cleans up dead nodes too.
     fn drop(&mut self) {
-        if let Ok(config) = iceoryx_config() {
-            remove_abandoned_segments(&config);
-        }
+        remove_abandoned_segments();
     }
 }
 
@@ -109,7 +109,7 @@ impl Bus {
         })?;
         let config = iceoryx_config()?;
         // Before the node: creating it cleans up dead nodes, which hangs on such a segment.
-        remove_abandoned_segments(&config);
+        remove_abandoned_segments();
         let node = NodeBuilder::new()
             .name(&name)
             // Per user: two users' stacks never share iceoryx2's files (iceoryx_config.rs).
@@ -131,9 +131,7 @@ impl Bus {
     /// Opens (or creates, with the stack's settings) the topic carrying `T`.
     pub fn topic<T: TopicSample>(&self) -> Result<TopicHandle<T>, BusError> {
         // Opening a service cleans up dead nodes too.
-        if let Ok(config) = iceoryx_config() {
-            remove_abandoned_segments(&config);
-        }
+        remove_abandoned_segments();
         TopicHandle::open_or_create(&self.node, &self.namespace)
     }
 

@@ -423,21 +423,21 @@ pub fn run(args: UpArgs) -> u8 {
             None
         }
     };
-    let _wakes = match (&waiter, &wake_fd) {
-        (Some(w), Ok(fd)) => match w.attach_fd(fd) {
-            Ok(a) => Some(a),
-            Err(e) => {
-                eprintln!("horton: {e}");
-                stack.stop_all(clock(), SERVICE_FAILED, &mut children);
-                None
-            }
-        },
-        (_, Err(e)) => {
+    let wakes = waiter.as_ref().map(|w| {
+        wake_fd
+            .as_ref()
+            .map_err(Clone::clone)
+            .and_then(|fd| w.attach_fd(fd))
+    });
+    let _wakes = match wakes {
+        Some(Ok(attachment)) => Some(attachment),
+        Some(Err(e)) => {
             eprintln!("horton: {e}");
             stack.stop_all(clock(), SERVICE_FAILED, &mut children);
             None
         }
-        _ => None,
+        // The waiter failed: already reported, and the stack is stopping.
+        None => None,
     };
     // In lockstep --duration is simulated time: the clock says when it is over.
     let end = args
